@@ -1,0 +1,24 @@
+"""The controllers, by name: ``make_controller('robust', scenario, mode='sign')``."""
+from .adaptive_optimal import AdaptiveOptimalController
+from .base import Controller, Parameter
+from .fopid import FopidController
+from .pid import PidController
+from .robust import RobustController
+
+CONTROLLERS = {cls.name: cls for cls in (RobustController, PidController, FopidController, AdaptiveOptimalController)}
+
+
+def controller_class(name: str) -> type:
+    """The controller class registered as ``name``."""
+    try:
+        return CONTROLLERS[name]
+    except KeyError:
+        raise ValueError(f"unknown controller {name!r}; allowed: {', '.join(CONTROLLERS)}") from None
+
+
+def make_controller(name: str, scenario, **overrides) -> Controller:
+    """A controller ``name`` for ``scenario`` with some of its declared parameters overridden."""
+    return controller_class(name).from_scenario(scenario, **overrides)
+
+
+__all__ = ['CONTROLLERS', 'Controller', 'Parameter', 'controller_class', 'make_controller']

@@ -1,0 +1,98 @@
+"""Adaptive optimal baseline, after Torres et al. (2014): LQR gains on the linearised estimated model, plus online
+estimation of the inertial parameters theta = [J13, m2 + 4 m3, m3] (the model is linear in them, see
+``cyl_sim.model.regressor``).
+
+The law, with x = [q - q_d; dq - dq_d] and hats for the current estimates:
+
+1. Every ``riccati_period`` s, linearise the estimated error dynamics along the measured state,
+       A = [[0, I], [0, -M^-1 C](q, dq)],  B = [[0], [M^-1](q)],
+   and solve the continuous algebraic Riccati equation A'P + PA - P B R^-1 B' P + Q = 0 (scipy) for
+   K = R^-1 B' P = [K_p  K_d], with Q = diag(q_position I, q_velocity I), R = r I.
+2. Reference velocity dq_r = dq_d - L (q - q_d), L = K_d^-1 K_p, so that -K x = -K_d s with
+   s = dq - dq_r = (dq - dq_d) + L (q - q_d).
+3. tau = Y(q, dq, dq_r, ddq_r) theta_hat - K x, ddq_r = ddq_d - L (dq - dq_d): certainty-equivalence
+   feed-forward of the estimated model plus the optimal feedback.
+4. theta_hat <- theta_hat - h Gamma Y' s (gradient adaptation, explicit Euler at the control period h), then
+   projected onto [theta_min_ratio, theta_max_ratio] x nominal.
+
+With the exact dynamics and K_d positive definite, V = 1/2 s'Ms + 1/2 theta~' Gamma^-1 theta~ has
+dV/dt = -s' K_d s (Slotine-Li), so s -> 0 and the estimates stop drifting; with persistent excitation and no
+unmodelled friction or disturbance they converge to the true parameters.
+"""
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import solve_continuous_are
+
+from cyl_sim.model import LumpedParameters, coriolis_matrix, inertia_matrix, regressor
+
+from .base import Controller, Parameter
+
+
+def lqr_gain(A, B, Q, R):
+    """(K, P) of the continuous-time LQR: P solves A'P + PA - P B R^-1 B' P + Q = 0, K = R^-1 B' P."""
+    P = solve_continuous_are(A, B, Q, R)
+    return np.linalg.solve(R, B.T @ P), P
+
+
+def linearised_error_dynamics(params, q, dq):
+    """(A, B) of the error dynamics of the model ``params`` linearised along the measured (q, dq)."""
+    inverse_inertia = np.linalg.inv(inertia_matrix(params, q))
+    A = np.zeros((6, 6))
+    A[:3, 3:] = np.eye(3)
+    A[3:, 3:] = -inverse_inertia @ coriolis_matrix(params, q, dq)
+    B = np.vstack([np.zeros((3, 3)), inverse_inertia])
+    return A, B
+
+
+class AdaptiveOptimalController(Controller):
+    """LQR feedback re-solved on the estimated model, with gradient estimation of theta (module docstring)."""
+
+    name = 'adaptive_optimal'
+    parameters = (
+        Parameter('q_position', 1.0e4, 'LQR state weight on position error', minimum=1e-9),
+        Parameter('q_velocity', 1.0, 'LQR state weight on velocity error', minimum=0.0),
+        Parameter('r', 0.1, 'LQR input weight', minimum=1e-9),
+        Parameter('riccati_period', 0.01, 'time between Riccati re-solves [s]', minimum=0.0),
+        Parameter('adaptation_gain', 2.0, 'Gamma = adaptation_gain I of the parameter update', minimum=0.0),
+        Parameter('theta_min_ratio', 0.2, 'lower projection bound on the estimates, x nominal', minimum=0.0),
+        Parameter('theta_max_ratio', 5.0, 'upper projection bound on the estimates, x nominal', minimum=1.0),
+    )
+
+    def __init__(self, scenario, q_position, q_velocity, r, riccati_period, adaptation_gain,
+                 theta_min_ratio, theta_max_ratio):
+        super().__init__(scenario, q_position=q_position, q_velocity=q_velocity, r=r, riccati_period=riccati_period,
+                         adaptation_gain=adaptation_gain, theta_min_ratio=theta_min_ratio,
+                         theta_max_ratio=theta_max_ratio)
+        self.Q = np.diag([q_position] * 3 + [q_velocity] * 3)
+        self.R = r * np.eye(3)
+        self.resolve_every = max(1, round(riccati_period / self.period))
+        self.adaptation_gain = adaptation_gain
+        theta0 = self.nominal.linear_parameters()
+        self.theta_bounds = (theta_min_ratio * theta0, theta_max_ratio * theta0)
+        self.reset()
+
+    def reset(self) -> None:
+        self.theta = self.nominal.linear_parameters()
+        self.ticks = 0
+        self.gain = None
+
+    def estimated_parameters(self) -> LumpedParameters:
+        """The model with the current estimates theta_hat."""
+        return LumpedParameters(*self.theta, g=self.nominal.g)
+
+    def torque(self, t, q, dq, q_d, dq_d, ddq_d):
+        model = self.estimated_parameters()
+        if self.ticks % self.resolve_every == 0:
+            self.gain, _ = lqr_gain(*linearised_error_dynamics(model, q, dq), self.Q, self.R)
+        self.ticks += 1
+        position_gain, velocity_gain = self.gain[:, :3], self.gain[:, 3:]
+        position_error, velocity_error = q - q_d, dq - dq_d
+        slope = np.linalg.solve(velocity_gain, position_gain)                     # L = K_d^-1 K_p
+        dq_r = dq_d - slope @ position_error
+        ddq_r = ddq_d - slope @ velocity_error
+        Y = regressor(model, q, dq, dq_r, ddq_r)
+        tau = Y @ self.theta - self.gain @ np.concatenate([position_error, velocity_error])
+        s = dq - dq_r
+        self.theta = np.clip(self.theta - self.period * self.adaptation_gain * (Y.T @ s), *self.theta_bounds)
+        return tau

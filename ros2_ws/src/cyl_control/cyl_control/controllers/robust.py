@@ -1,0 +1,112 @@
+"""The paper's robust controller (Eq. 8, 16, 27-29, 37) with sign, linear and boundary-layer switching.
+
+Control law, with the nominal model M0, C0, N0 = G0 (the controller knows no friction and no T_d):
+
+    e = q_d - q,  S = de + c e                                              (Eq. 10, 16)
+    ||u_eq|| = rho ||ddq_d|| + alpha ||dq_d|| + beta ||dq|| + d ||de|| + phi  (Eq. 29)
+    u = k ||u_eq|| sign(S)       mode 'sign'        (Eq. 27)
+    u = k ||u_eq|| S             mode 'linear'      (u_rs, Eq. 37)
+    u = k ||u_eq|| sat(S / Phi)  mode 'saturation'  (boundary layer of width Phi; not in the paper)
+    tau = M0 ddq_d + C0 dq_d + N0 + M0 u                                    (Eq. 8, M0 for the unknown M)
+
+Default constants, derived from the scenario's ``design_uncertainty`` (relative mass error s, friction bounds,
+disturbance bound, workspace radius r_max and speed bound v_max) and the nominal model, P0 = m2 + 4 m3:
+
+    mu1   = (1 - s) min(J13, P0, m3)             smallest eigenvalue of the true M (Property 1, Eq. 2)
+    d_m   = s max(J13 + P0 r_max^2, P0, m3)      ||Delta M|| (Delta M = s M0 is diagonal)          (Eq. 7)
+    d_c   = s P0 r_max sqrt(3) v_max             Frobenius bound of ||Delta C|| = s ||C0||          (Eq. 7)
+    d_N   = s m3 g + sqrt(3) F_s + ||T_d||       gravity error, static friction, disturbance       (Eq. 7)
+    rho = d_m / mu1,  alpha = d_c / mu1,  beta = F_d / mu1,  phi = d_N / mu1                      (Eq. 14-15)
+    gamma = (1 + s) P0 r_max sqrt(3) v_max / mu1  bound of ||M^-1 C de|| / ||de||                  (Eq. 12)
+    d = c + gamma
+
+Eq. 28 writes the M^-1 C de term of Eq. 12 as -gamma ||de||; a bound on ||u_eq|| (Eq. 20) must add it, so the
+default is d = c + gamma. Every constant may be overridden.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from cyl_sim.model import coriolis_matrix, gravity_vector, inertia_matrix
+
+from .base import Controller, Parameter
+
+MODES = ('sign', 'linear', 'saturation')
+
+
+def robust_bounds(scenario, c: float) -> dict:
+    """Default rho, alpha, beta, d, phi of Eq. 29 for ``scenario``'s design uncertainty (module docstring)."""
+    bounds, nominal = scenario.design_uncertainty, scenario.nominal
+    s, radial = bounds.mass_scale, nominal.radial_mass
+    if s >= 1.0:
+        raise ValueError(f'design_uncertainty.mass_scale must be below 1 to bound M away from 0, got {s}')
+    mu1 = (1.0 - s) * min(nominal.J13, radial, nominal.m3)
+    delta_m = s * max(nominal.J13 + radial * bounds.radial_max ** 2, radial, nominal.m3)
+    coriolis_bound = radial * bounds.radial_max * math.sqrt(3.0) * bounds.speed_max
+    delta_n = s * nominal.m3 * nominal.g + math.sqrt(3.0) * bounds.static + float(np.linalg.norm(bounds.external))
+    return {
+        'rho': delta_m / mu1,
+        'alpha': s * coriolis_bound / mu1,
+        'beta': bounds.viscous / mu1,
+        'd': c + (1.0 + s) * coriolis_bound / mu1,
+        'phi': delta_n / mu1,
+    }
+
+
+def sliding_surface(error, error_rate, c: float) -> np.ndarray:
+    """S = de + c e (Eq. 16)."""
+    return error_rate + c * error
+
+
+class RobustController(Controller):
+    """Robust tracking controller of Eq. 27-29 with the switching function chosen by ``mode``."""
+
+    name = 'robust'
+    parameters = (
+        Parameter('mode', 'linear', 'switching: sign (Eq. 27), linear u_rs (Eq. 37), saturation (boundary layer)',
+                  choices=MODES),
+        Parameter('c', 15.0, 'sliding surface slope c of S = de + c e [1/s] (Eq. 16)', minimum=0.0),
+        Parameter('k', 1.0, 'robust gain k (Eq. 27); k >= 1 for the stability argument of Eq. 26', minimum=0.0),
+        Parameter('boundary_layer', 0.05, 'boundary layer width Phi of sat(S / Phi), saturation mode', minimum=1e-9),
+        Parameter('rho', None, 'mu1^-1 delta_m, weight of ||ddq_d|| in Eq. 29 [derived]', minimum=0.0),
+        Parameter('alpha', None, 'weight of ||dq_d|| in Eq. 29 [derived]', minimum=0.0),
+        Parameter('beta', None, 'weight of ||dq|| in Eq. 29 [derived]', minimum=0.0),
+        Parameter('d', None, 'weight of ||de|| in Eq. 29 [derived]', minimum=0.0),
+        Parameter('phi', None, 'constant term of Eq. 29 [derived]', minimum=0.0),
+    )
+
+    @classmethod
+    def defaults(cls, scenario, overrides=None) -> dict:
+        values = super().defaults(scenario) | (overrides or {})
+        return values | robust_bounds(scenario, values['c'])
+
+    def __init__(self, scenario, mode, c, k, boundary_layer, rho, alpha, beta, d, phi):
+        super().__init__(scenario, mode=mode, c=c, k=k, boundary_layer=boundary_layer,
+                         rho=rho, alpha=alpha, beta=beta, d=d, phi=phi)
+        self.mode, self.c, self.k, self.boundary_layer = mode, c, k, boundary_layer
+        self.rho, self.alpha, self.beta, self.d, self.phi = rho, alpha, beta, d, phi
+        self._gravity = gravity_vector(self.nominal)
+
+    def equivalent_control_bound(self, dq, dq_d, ddq_d, error_rate) -> float:
+        """||u_eq|| of Eq. 29."""
+        norm = np.linalg.norm
+        return (self.rho * norm(ddq_d) + self.alpha * norm(dq_d) + self.beta * norm(dq)
+                + self.d * norm(error_rate) + self.phi)
+
+    def switching(self, surface) -> np.ndarray:
+        """sign(S), S or sat(S / Phi), by mode."""
+        if self.mode == 'sign':
+            return np.sign(surface)
+        if self.mode == 'linear':
+            return surface
+        return np.clip(surface / self.boundary_layer, -1.0, 1.0)
+
+    def torque(self, t, q, dq, q_d, dq_d, ddq_d):
+        error, error_rate = q_d - q, dq_d - dq
+        surface = sliding_surface(error, error_rate, self.c)
+        u = self.k * self.equivalent_control_bound(dq, dq_d, ddq_d, error_rate) * self.switching(surface)
+        # Eq. 8 with M0 for M: tau = M0 (ddq_d + u) + C0 dq_d + G0
+        return (inertia_matrix(self.nominal, q) @ (ddq_d + u) + coriolis_matrix(self.nominal, q, dq) @ dq_d
+                + self._gravity)

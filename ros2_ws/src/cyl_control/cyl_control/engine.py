@@ -1,0 +1,63 @@
+"""Offline engine: a scenario's closed loop with one controller, no ROS.
+
+Tick k = 0..N at t_k = k h: the plant's state (q_k, dq_k) and the desired at t_k go to the controller, its torque
+tau_k is held over [t_k, t_k+1) (zero-order hold, RK4). tau_N is computed for the metrics but not applied. The ROS
+graph in lockstep mode performs exactly this sequence with the same core objects.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from cyl_sim.integrator import Plant, seconds
+
+from .metrics import compute_metrics
+
+
+@dataclass
+class RunRecord:
+    """Samples of one run at every control tick, arrays of shape (N+1,) or (N+1, 3)."""
+
+    time: np.ndarray   #: t_k [s]
+    q: np.ndarray
+    dq: np.ndarray
+    q_d: np.ndarray
+    dq_d: np.ndarray
+    ddq_d: np.ndarray
+    tau: np.ndarray    #: torque computed at t_k and applied over [t_k, t_k+1)
+
+    @property
+    def error(self) -> np.ndarray:
+        """e = q_d - q (Eq. 10)."""
+        return self.q_d - self.q
+
+    def metrics(self) -> dict:
+        return compute_metrics(self.time, self.error, self.tau)
+
+
+def make_plant(scenario) -> Plant:
+    """The scenario's true plant at its initial state."""
+    return Plant(scenario.plant, scenario.period_ns, scenario.q0, scenario.dq0, scenario.substeps)
+
+
+def run_offline(scenario, controller, progress=None) -> RunRecord:
+    """Simulate ``scenario`` under ``controller``; ``progress(k, N)`` is called every 1000 ticks if given."""
+    plant = make_plant(scenario)
+    controller.reset()
+    count = scenario.num_ticks + 1
+    samples = {name: np.empty((count, 3)) for name in ('q', 'dq', 'q_d', 'dq_d', 'ddq_d', 'tau')}
+    time = np.empty(count)
+    for k in range(count):
+        t = seconds(plant.time_ns)
+        q, dq = plant.q, plant.dq
+        q_d, dq_d, ddq_d = scenario.trajectory.sample(t)
+        tau = controller.compute(t, q, dq, q_d, dq_d, ddq_d)
+        time[k] = t
+        for name, value in zip(samples, (q, dq, q_d, dq_d, ddq_d, tau)):
+            samples[name][k] = value
+        if k < count - 1:
+            plant.step(tau)
+        if progress is not None and k % 1000 == 0:
+            progress(k, count - 1)
+    return RunRecord(time=time, **samples)

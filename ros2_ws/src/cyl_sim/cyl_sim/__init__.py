@@ -1,0 +1,1 @@
+"""Cylindrical manipulator simulation: ROS-free core (model, integrator, trajectories, scenarios) and node shells."""

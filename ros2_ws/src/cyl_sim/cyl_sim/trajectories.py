@@ -1,0 +1,86 @@
+"""Desired joint trajectories q_d(t), dq_d(t), ddq_d(t) with analytic derivatives (t in s)."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .model import NUM_JOINTS
+
+
+def _vector(values, name: str) -> np.ndarray:
+    array = np.broadcast_to(np.asarray(values, dtype=float), (NUM_JOINTS,)).copy()
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f'trajectory {name} must be finite, got {values!r}')
+    return array
+
+
+@dataclass(frozen=True)
+class SineTerm:
+    amplitude: np.ndarray  #: per joint [rad or m]
+    frequency: float       #: angular frequency [rad/s]
+    phase: float = 0.0     #: [rad]
+
+
+class SumOfSines:
+    """q_d(t) = offset + sum_i A_i sin(w_i t + phi_i)."""
+
+    def __init__(self, offset, terms):
+        self.offset = _vector(offset, 'offset')
+        self.terms = [SineTerm(_vector(a, 'amplitude'), float(w), float(p)) for a, w, p in terms]
+        if not self.terms:
+            raise ValueError('a sum of sines needs at least one term')
+
+    def sample(self, t: float):
+        """(q_d, dq_d, ddq_d) at time t [s]."""
+        q, dq, ddq = self.offset.copy(), np.zeros(NUM_JOINTS), np.zeros(NUM_JOINTS)
+        for term in self.terms:
+            angle = term.frequency * t + term.phase
+            s, c = np.sin(angle), np.cos(angle)
+            q += term.amplitude * s
+            dq += term.amplitude * term.frequency * c
+            ddq -= term.amplitude * term.frequency ** 2 * s
+        return q, dq, ddq
+
+
+def sinusoid(offset, amplitude, frequency: float = 1.0, phase: float = 0.0) -> SumOfSines:
+    """The paper's kind of reference, q_d = offset + A sin(w t + phi); one-term ``SumOfSines``."""
+    return SumOfSines(offset, [(amplitude, frequency, phase)])
+
+
+def paper_reference() -> SumOfSines:
+    """q_d(t) = [0.5 sin t, 0.4 + 0.1 sin t, 0.3 + 0.1 sin t]."""
+    return sinusoid(offset=[0.0, 0.4, 0.3], amplitude=[0.5, 0.1, 0.1])
+
+
+class Quintic:
+    """Point-to-point quintic from ``start`` to ``goal`` in ``duration`` s, at rest at both ends, then holding."""
+
+    def __init__(self, start, goal, duration: float, start_time: float = 0.0):
+        if not duration > 0.0:
+            raise ValueError(f'quintic duration must be positive, got {duration!r}')
+        self.start, self.goal = _vector(start, 'start'), _vector(goal, 'goal')
+        self.duration, self.start_time = float(duration), float(start_time)
+
+    def sample(self, t: float):
+        """(q_d, dq_d, ddq_d) at time t [s]; s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5."""
+        T = self.duration
+        tau = min(max((t - self.start_time) / T, 0.0), 1.0)
+        s = tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau ** 2)
+        ds = 30.0 * tau ** 2 * (1.0 - tau) ** 2 / T
+        dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / T ** 2
+        span = self.goal - self.start
+        return self.start + s * span, ds * span, dds * span
+
+
+def from_config(config: dict):
+    """Build a trajectory from a scenario's ``trajectory`` mapping (see the scenario YAML files)."""
+    kind = config.get('type')
+    if kind == 'sinusoid':
+        return sinusoid(config['offset'], config['amplitude'], config.get('frequency', 1.0), config.get('phase', 0.0))
+    if kind == 'sum_of_sines':
+        return SumOfSines(config['offset'],
+                          [(term['amplitude'], term['frequency'], term.get('phase', 0.0)) for term in config['terms']])
+    if kind == 'quintic':
+        return Quintic(config['start'], config['goal'], config['duration'], config.get('start_time', 0.0))
+    raise ValueError(f"trajectory type must be one of sinusoid, sum_of_sines, quintic; got {kind!r}")
