@@ -109,7 +109,7 @@ def sign(x):
     """sign(x) with sign(0) = 0, for a float or a numpy array."""
     if isinstance(x, np.ndarray):
         return np.sign(x)
-    return float((x > 0.0) - (x < 0.0))
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
 
 
 def viscous_friction(disturbances: Disturbances, dq) -> np.ndarray:

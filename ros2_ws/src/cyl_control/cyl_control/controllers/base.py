@@ -75,8 +75,11 @@ class Controller:
 
     def compute(self, t: float, q, dq, q_d, dq_d, ddq_d) -> np.ndarray:
         """Joint torques for the measured state (q, dq) and the desired (q_d, dq_d, ddq_d) at time t [s]."""
-        signals = np.array((q, dq, q_d, dq_d, ddq_d), dtype=float)
-        if signals.shape != (5, NUM_JOINTS):
+        try:
+            signals = np.array((q, dq, q_d, dq_d, ddq_d), dtype=float)
+        except ValueError:
+            signals = None
+        if signals is None or signals.shape != (5, NUM_JOINTS):
             raise ValueError(f'controller inputs q, dq, q_d, dq_d, ddq_d must each have {NUM_JOINTS} entries, '
                              f'got {[np.shape(v) for v in (q, dq, q_d, dq_d, ddq_d)]}')
         if not np.isfinite(signals).all() or not math.isfinite(t):

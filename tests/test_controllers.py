@@ -1,0 +1,144 @@
+"""The four controllers: laws, stability, fractional operator, Riccati, estimation, input checks."""
+import math
+
+import numpy as np
+import pytest
+from scipy.special import gamma
+
+from cyl_control.controllers import CONTROLLERS, make_controller
+from cyl_control.controllers.adaptive_optimal import lqr_gain, linearised_error_dynamics
+from cyl_control.controllers.robust import robust_bounds, sliding_surface
+from cyl_control.engine import run_offline
+from cyl_control.fractional import GrunwaldLetnikov
+
+STATE = dict(t=0.0, q=[0.1, 0.3, 0.2], dq=[0.0, 0.0, 0.0], q_d=[0.0, 0.4, 0.3], dq_d=[0.5, 0.1, 0.1],
+             ddq_d=[0.0, 0.0, 0.0])
+
+
+def test_pid_law(paper):
+    pid = make_controller('pid', paper)
+    tau = pid.compute(**STATE)
+    error = np.subtract(STATE['q_d'], STATE['q'])
+    expected = 20 * error + 2 * error * paper.period + 30 * np.subtract(STATE['dq_d'], STATE['dq'])
+    assert np.allclose(tau, expected)
+
+
+def test_robust_law_by_mode(paper):
+    error = np.subtract(STATE['q_d'], STATE['q'])
+    error_rate = np.subtract(STATE['dq_d'], STATE['dq'])
+    surface = sliding_surface(error, error_rate, 15.0)
+    bounds = robust_bounds(paper, 15.0)
+    u_eq = bounds['alpha'] * np.linalg.norm(STATE['dq_d']) + bounds['d'] * np.linalg.norm(error_rate) + bounds['phi']
+    q2 = STATE['q'][1]
+    inertia = np.array([1.0 + 5.0 * q2 ** 2, 5.0, 1.0])
+    coriolis_ff = np.array([5.0 * q2 * 0.0 * 0.5, -5.0 * q2 * 0.0 * 0.5, 0.0])   # dq = 0
+    gravity = np.array([0.0, 0.0, -9.81])
+    for mode, switch in [('sign', np.sign(surface)), ('linear', surface),
+                         ('saturation', np.clip(surface / 0.05, -1, 1))]:
+        tau = make_controller('robust', paper, mode=mode).compute(**STATE)
+        assert np.allclose(tau, inertia * u_eq * switch + coriolis_ff + gravity), mode
+
+
+def test_robust_defaults_follow_the_design_uncertainty(paper):
+    bounds = robust_bounds(paper, 15.0)
+    mu1 = 0.8 * 1.0
+    assert bounds['rho'] == pytest.approx(0.2 * max(1.0 + 5.0 * 0.36, 5.0) / mu1)
+    assert bounds['beta'] == pytest.approx(0.9 / mu1)
+    assert bounds['phi'] == pytest.approx((0.2 * 9.81 + math.sqrt(3) * 0.9 + math.sqrt(300)) / mu1)
+    assert bounds['d'] > 15.0
+    overridden = make_controller('robust', paper, phi=3.0, c=10.0)
+    assert overridden.phi == 3.0 and overridden.d == pytest.approx(robust_bounds(paper, 10.0)['d'])
+
+
+def test_lyapunov_function_decreases_in_sign_mode(nominal):
+    """V = 1/2 S'S decreases every tick of the reaching phase, then stays in the discretisation band."""
+    controller = make_controller('robust', nominal, mode='sign', c=15.0)
+    record = run_offline(nominal, controller)
+    error_rate = record.dq_d - record.dq
+    V = 0.5 * np.sum(sliding_surface(record.error, error_rate, 15.0) ** 2, axis=1)
+    largest_step = np.max(np.abs(np.diff(record.dq, axis=0)))       # per-tick velocity change: the chattering scale
+    band = 0.5 * 3 * (2 * largest_step) ** 2
+    reached = int(np.argmax(V < band))
+    assert 0 < reached * nominal.period < 1.0
+    assert np.all(np.diff(V[:reached]) < 0)
+    assert np.all(V[reached:] < band)
+
+
+def test_grunwald_letnikov_matches_power_law_to_first_order():
+    """D^alpha t^p = Gamma(p+1) / Gamma(p+1-alpha) t^(p-alpha) at t = 1, error O(h)."""
+    for alpha, p in [(0.35, 2.0), (-0.5, 1.0), (0.5, 1.5)]:
+        exact = gamma(p + 1) / gamma(p + 1 - alpha)
+        errors = []
+        for steps in (200, 400, 800):
+            h = 1.0 / steps
+            operator = GrunwaldLetnikov(alpha, h, 1, capacity=16)
+            for k in range(steps + 1):
+                value = operator.update([(k * h) ** p])[0]
+            errors.append(abs(value - exact))
+        ratios = np.array(errors[:-1]) / np.array(errors[1:])
+        assert np.all(np.abs(ratios - 2.0) < 0.25), (alpha, p, ratios)
+        assert errors[-1] < 5e-3
+
+
+def test_grunwald_letnikov_short_memory_uses_the_last_samples():
+    full = GrunwaldLetnikov(0.5, 0.01, 1)
+    short = GrunwaldLetnikov(0.5, 0.01, 1, memory=3)
+    samples = [1.0, 2.0, 4.0, 8.0, 16.0]
+    for x in samples:
+        full.update([x])
+        value = short.update([x])[0]
+    w = full._weights[:3]
+    assert value == pytest.approx(0.01 ** -0.5 * (w[0] * 16 + w[1] * 8 + w[2] * 4))
+
+
+def test_riccati_residual_is_zero(paper):
+    controller = make_controller('adaptive_optimal', paper)
+    A, B = linearised_error_dynamics(paper.nominal, np.array([0.1, 0.4, 0.2]), np.array([0.5, -0.3, 0.2]))
+    K, P = lqr_gain(A, B, controller.Q, controller.R)
+    residual = A.T @ P + P @ A - P @ B @ np.linalg.solve(controller.R, B.T) @ P + controller.Q
+    assert np.max(np.abs(residual)) < 1e-8 * np.max(np.abs(P))
+    assert np.all(np.linalg.eigvals(A - B @ K).real < 0)
+
+
+def test_parameter_estimates_move_toward_the_true_values(excited):
+    true = excited.plant.params.linear_parameters()
+    initial_gap = np.linalg.norm(excited.nominal.linear_parameters() - true)
+    for gain, shrink in [(2.0, 0.5), (10.0, 0.05)]:
+        controller = make_controller('adaptive_optimal', excited, adaptation_gain=gain)
+        run_offline(excited, controller)
+        assert np.linalg.norm(controller.theta - true) < shrink * initial_gap, gain
+
+
+def test_paper_ranking(paper):
+    rms = {}
+    for name, overrides in [('sign', {'mode': 'sign'}), ('linear', {'mode': 'linear'})]:
+        rms[name] = run_offline(paper, make_controller('robust', paper, **overrides)).metrics()['rms_error']
+    for name in ('pid', 'fopid'):
+        rms[name] = run_offline(paper, make_controller(name, paper)).metrics()['rms_error']
+    assert rms['sign'] < rms['linear'] < rms['pid']
+    assert rms['linear'] < rms['fopid']
+
+
+@pytest.mark.parametrize('name', list(CONTROLLERS))
+def test_bad_inputs_are_named(paper, name):
+    controller = make_controller(name, paper)
+    with pytest.raises(ValueError, match='3 entries'):
+        controller.compute(0.0, [0.0, 0.0], [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3)
+    with pytest.raises(ValueError, match='not finite: dq'):
+        controller.compute(0.0, [0.0] * 3, [0.0, float('nan'), 0.0], [0.0] * 3, [0.0] * 3, [0.0] * 3)
+
+
+@pytest.mark.parametrize('name, parameter', [('pid', 'kp'), ('fopid', 'kd'), ('robust', 'k'),
+                                             ('adaptive_optimal', 'adaptation_gain')])
+def test_negative_gains_are_refused(paper, name, parameter):
+    with pytest.raises(ValueError, match=f'parameter {parameter} must be >= 0'):
+        make_controller(name, paper, **{parameter: -1.0})
+
+
+def test_unknown_parameter_and_mode_are_refused(paper):
+    with pytest.raises(ValueError, match='unknown pid parameter kq'):
+        make_controller('pid', paper, kq=1.0)
+    with pytest.raises(ValueError, match='must be one of sign, linear, saturation'):
+        make_controller('robust', paper, mode='tanh')
+    with pytest.raises(ValueError, match="unknown controller 'lqr'"):
+        make_controller('lqr', paper)

@@ -1,0 +1,75 @@
+"""Dynamics of Eq. 30-36: Properties 1-2, Eq. 1 consistency, the linear parameterisation."""
+import numpy as np
+import pytest
+
+from cyl_sim.model import (Disturbances, Manipulator, ManipulatorParameters, coriolis_matrix, gravity_vector,
+                           inertia_matrix, regressor, sign)
+
+RNG = np.random.default_rng(7)
+PARAMS = ManipulatorParameters(J13=1.3, m2=0.8, m3=1.1)
+
+
+def random_states(count=50):
+    for _ in range(count):
+        yield RNG.uniform(-2, 2, 3), RNG.uniform(-3, 3, 3)
+
+
+def test_inertia_is_symmetric_positive_definite():
+    for q, _ in random_states():
+        M = inertia_matrix(PARAMS, q)
+        assert np.allclose(M, M.T)
+        assert np.linalg.eigvalsh(M).min() >= min(PARAMS.J13, PARAMS.m3, PARAMS.radial_mass) - 1e-12
+
+
+def test_inertia_derivative_minus_twice_coriolis_is_skew_symmetric():
+    for q, dq in random_states():
+        # dM/dt by central differences along the motion
+        h = 1e-6
+        M_dot = (inertia_matrix(PARAMS, q + h * dq) - inertia_matrix(PARAMS, q - h * dq)) / (2 * h)
+        N = M_dot - 2 * coriolis_matrix(PARAMS, q, dq)
+        assert np.allclose(N + N.T, 0.0, atol=1e-6)
+        y = RNG.normal(size=3)
+        assert y @ N @ y == pytest.approx(0.0, abs=1e-6)
+
+
+def test_paper_terms():
+    M = inertia_matrix(PARAMS, [0.0, 0.5, 0.0])
+    assert M[0, 0] == pytest.approx(1.3 + (0.8 + 4 * 1.1) * 0.25)
+    assert M[1, 1] == pytest.approx(0.8 + 4 * 1.1) and M[2, 2] == pytest.approx(1.1)
+    assert gravity_vector(PARAMS).tolist() == [0.0, 0.0, pytest.approx(-1.1 * 9.81)]
+    assert sign(0.0) == 0.0 and sign(-2.0) == -1.0 and sign(3.0) == 1.0
+
+
+def test_joint_acceleration_solves_equation_1():
+    plant = Manipulator(PARAMS, Disturbances.paper())
+    for q, dq in random_states():
+        ddq = RNG.normal(size=3)
+        t = RNG.uniform(0, 10)
+        tau = plant.inverse_dynamics(t, q, dq, ddq)
+        assert np.allclose(plant.joint_acceleration(t, *q, *dq, *tau), ddq, atol=1e-10)
+
+
+def test_joint_acceleration_accepts_a_batch():
+    plant = Manipulator(PARAMS, Disturbances.paper())
+    q, dq, tau = RNG.normal(size=(3, 5)), RNG.normal(size=(3, 5)), RNG.normal(size=(3, 5))
+    batch = np.array(plant.joint_acceleration(0.3, *q, *dq, *tau))
+    for i in range(5):
+        assert np.allclose(batch[:, i], plant.joint_acceleration(0.3, *q[:, i], *dq[:, i], *tau[:, i]))
+
+
+def test_regressor_is_linear_in_lumped_parameters():
+    for q, dq in random_states():
+        v, a = RNG.normal(size=3), RNG.normal(size=3)
+        expected = inertia_matrix(PARAMS, q) @ a + coriolis_matrix(PARAMS, q, dq) @ v + gravity_vector(PARAMS)
+        assert np.allclose(regressor(PARAMS, q, dq, v, a) @ PARAMS.linear_parameters(), expected)
+
+
+@pytest.mark.parametrize('field', ['J13', 'm2', 'm3', 'g'])
+def test_non_positive_parameters_are_refused(field):
+    with pytest.raises(ValueError, match=field):
+        ManipulatorParameters(**{field: -1.0})
+
+
+def test_negative_friction_is_refused():
+    with pytest.raises(ValueError, match='non-negative'):
+        Disturbances(viscous=(-0.1, 0, 0))
