@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cyl_sim.integrator import Plant, seconds
+from cyl_sim.integrator import seconds
 
 from .metrics import compute_metrics
 
@@ -36,14 +36,9 @@ class RunRecord:
         return compute_metrics(self.time, self.error, self.tau)
 
 
-def make_plant(scenario) -> Plant:
-    """The scenario's true plant at its initial state."""
-    return Plant(scenario.plant, scenario.period_ns, scenario.q0, scenario.dq0, scenario.substeps)
-
-
 def run_offline(scenario, controller, progress=None) -> RunRecord:
     """Simulate ``scenario`` under ``controller``; ``progress(k, N)`` is called every 1000 ticks if given."""
-    plant = make_plant(scenario)
+    plant = scenario.make_plant()
     controller.reset()
     count = scenario.num_ticks + 1
     samples = {name: np.empty((count, 3)) for name in ('q', 'dq', 'q_d', 'dq_d', 'ddq_d', 'tau')}

@@ -1,7 +1,7 @@
 """Scenarios: the paper's simulation set-up, kept in YAML, validated key by key.
 
 ``load_scenario('paper')``, ``load_scenario('nominal')`` or ``load_scenario('my.yaml')``; a file is merged over
-``paper.yaml`` (its ``trajectory``, when given, replaces the paper's whole). Every problem raises ``ScenarioError``
+``paper.yaml`` (its ``trajectory`` is merged key by key when of the same type, else replaces the paper's). Every problem raises ``ScenarioError``
 with one line naming the key and what is allowed.
 """
 from __future__ import annotations
@@ -15,6 +15,7 @@ import numpy as np
 import yaml
 
 from . import trajectories
+from .integrator import Plant
 from .model import Disturbances, Manipulator, ManipulatorParameters
 
 SCENARIO_DIR = Path(__file__).parent / 'scenarios'
@@ -62,7 +63,10 @@ def _merge_checked(base: dict, override: dict, prefix: str = '') -> dict:
         path = f'{prefix}{key}'
         if key not in base:
             raise ScenarioError(f"unknown scenario key '{path}'; allowed: {', '.join(sorted(base))}")
-        if path == 'trajectory' or path.endswith('.terms'):
+        if path == 'trajectory':
+            same_type = isinstance(value, dict) and value.get('type', base[key].get('type')) == base[key].get('type')
+            merged[key] = base[key] | value if same_type else value
+        elif path.endswith('.terms'):
             merged[key] = value
         elif isinstance(base[key], dict):
             if not isinstance(value, dict):
@@ -76,8 +80,9 @@ def _merge_checked(base: dict, override: dict, prefix: str = '') -> dict:
     return merged
 
 
-def resolve_config(source: str | Path | dict) -> dict:
-    """The full, validated scenario mapping for a built-in name, a YAML path or a mapping."""
+def resolve_config(source: str | Path | dict, overrides: dict | None = None) -> dict:
+    """The full, validated scenario mapping for a built-in name, a YAML path or a mapping, with ``overrides``
+    (a partial mapping) merged over it."""
     paper = _read_yaml(SCENARIO_DIR / 'paper.yaml')
     if isinstance(source, dict):
         override = source
@@ -90,6 +95,8 @@ def resolve_config(source: str | Path | dict) -> dict:
         override = _read_yaml(path)
         override.setdefault('name', path.stem)
     config = _merge_checked(paper, override)
+    if overrides:
+        config = _merge_checked(config, overrides)
     _check_trajectory_keys(config['trajectory'])
     return config
 
@@ -141,6 +148,10 @@ class Scenario:
     def period(self) -> float:
         """Control period [s]."""
         return self.period_ns / 1e9
+
+    def make_plant(self) -> Plant:
+        """The true plant at the initial state."""
+        return Plant(self.plant, self.period_ns, self.q0, self.dq0, self.substeps)
 
     @property
     def uncertain(self) -> bool:
@@ -196,3 +207,63 @@ def build_scenario(config: dict) -> Scenario:
 def load_scenario(source: str | Path | dict = 'paper') -> Scenario:
     """Resolve and build a scenario: 'paper', 'nominal', a YAML path, or a mapping merged over 'paper'."""
     return build_scenario(resolve_config(source))
+
+
+#: What each scenario key means (with units): the descriptions of the nodes' declared ROS parameters.
+SCENARIO_KEY_DOCS = {
+    'duration': 'run length [s]',
+    'control_period': 'control and zero-order-hold period [s], a whole number of nanoseconds',
+    'substeps': 'RK4 sub-steps per control period',
+    'initial.q': 'initial joint positions [rad, m, m]',
+    'initial.dq': 'initial joint velocities [rad/s, m/s, m/s]',
+    'nominal.J13': 'nominal base inertia J13 [kg m^2] (known to the controllers)',
+    'nominal.m2': 'nominal radial link mass m2 [kg]',
+    'nominal.m3': 'nominal vertical link mass m3 [kg]',
+    'nominal.g': 'gravitational acceleration [m/s^2]',
+    'true_mass_scale': "the plant's J13, m2, m3 = true_mass_scale x nominal (mass parameter variation)",
+    'disturbances.viscous.enabled': 'viscous friction F_d dq on (Eq. 34)',
+    'disturbances.viscous.coefficients': 'F_d diagonal [N s/m, N m s/rad]',
+    'disturbances.static.enabled': 'static friction F_s sign(dq) on (Eq. 35)',
+    'disturbances.static.coefficients': 'F_s per joint [N m, N]',
+    'disturbances.external.enabled': 'external disturbance T_d on (Eq. 36)',
+    'disturbances.external.amplitude': 'T_d = [a1 sin t, a2, a3] amplitudes [N m, N]',
+    'trajectory.type': 'reference kind: sinusoid, sum_of_sines or quintic',
+    'trajectory.offset': 'reference offset [rad, m, m]',
+    'trajectory.amplitude': 'sinusoid amplitude per joint [rad, m, m]',
+    'trajectory.frequency': 'sinusoid angular frequency [rad/s]',
+    'trajectory.phase': 'sinusoid phase [rad]',
+    'trajectory.start': 'quintic start position [rad, m, m]',
+    'trajectory.goal': 'quintic goal position [rad, m, m]',
+    'trajectory.duration': 'quintic move duration [s]',
+    'trajectory.start_time': 'quintic start time [s]',
+    'design_uncertainty.mass_scale': 'robust design: relative mass error bound s',
+    'design_uncertainty.viscous': 'robust design: bound on each F_d entry',
+    'design_uncertainty.static': 'robust design: bound on each F_s entry',
+    'design_uncertainty.external': 'robust design: bound on |T_d| per joint',
+    'design_uncertainty.radial_max': 'robust design: largest radial extension q2 [m]',
+    'design_uncertainty.speed_max': 'robust design: bound on every joint speed',
+}
+
+
+def flatten(config: dict, prefix: str = '') -> dict:
+    """Dotted keys to leaf values (lists as float lists) for every key of SCENARIO_KEY_DOCS present in ``config``."""
+    flat = {}
+    for key, value in config.items():
+        path = prefix + key
+        if isinstance(value, dict):
+            flat.update(flatten(value, path + '.'))
+        elif path in SCENARIO_KEY_DOCS:
+            flat[path] = [float(v) for v in value] if isinstance(value, list) else value
+    return flat
+
+
+def unflatten(flat: dict) -> dict:
+    """The nested mapping of dotted keys (inverse of ``flatten``)."""
+    nested: dict = {}
+    for path, value in flat.items():
+        *parents, leaf = path.split('.')
+        node = nested
+        for parent in parents:
+            node = node.setdefault(parent, {})
+        node[leaf] = value
+    return nested

@@ -1,5 +1,6 @@
 # Scenario `paper`: the simulation section of the paper, with mass parameter variation and disturbances.
-# A user scenario file may give only some keys: it is merged over this file (a `trajectory` replaces it whole).
+# A user scenario file may give only some keys: it is merged over this file (a `trajectory` of another type
+# replaces the paper's whole).
 name: paper
 duration: 10.0            # run length [s]
 control_period: 0.001     # controller and zero-order-hold period [s]; a whole number of nanoseconds

@@ -1,0 +1,121 @@
+"""Controller node shell: hosts any controller of ``cyl_control.controllers`` on /joint_states -> /joint_commands.
+
+Each executable (``robust_controller``, ``pid_controller``, ``fopid_controller``, ``adaptive_optimal_controller``)
+is this node with its ``controller`` parameter preset; ``controller_host`` starts with the robust controller.
+Every controller constant is the parameter ``<controller>.<name>`` (e.g. ``robust.mode``, ``pid.kp``), declared
+with its description and range. Setting ``controller`` or a gain of the active controller at run time hands over
+to the new controller bumplessly (``cyl_control.switching``); an invalid value is refused with the reason.
+
+A state is answered once the desired for its stamp has arrived on /desired; a repeated state (the plant
+re-publishing) gets the same command again without recomputing.
+"""
+from __future__ import annotations
+
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.node import Node
+from rclpy.parameter import Parameter as RosParameter
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from cyl_msgs_util import qos
+from cyl_msgs_util.conversions import desired_points, joint_state_arrays, joint_state_msg
+from cyl_msgs_util.node_support import ConfigurationError, declare, declare_scenario, run_node
+from cyl_sim.integrator import seconds
+
+from .controllers import CONTROLLERS, controller_class
+from .switching import BumplessSwitch
+
+
+class ControllerNode(Node):
+    """Computes one torque command per state message with the hosted controller."""
+
+    def __init__(self, controller: str = 'robust', node_name: str | None = None, **node_options):
+        node_options.setdefault('parameter_overrides', [])
+        node_options['parameter_overrides'] = [RosParameter('use_sim_time', value=True)] + \
+            list(node_options['parameter_overrides'])
+        super().__init__(node_name or f'{controller}_controller', **node_options)
+        self.scenario = declare_scenario(self)
+        self.controller_name = declare(self, 'controller', controller, 'the active controller',
+                                       choices=tuple(CONTROLLERS))
+        handover = declare(self, 'handover_time', 0.1,
+                           'bumpless hand-over: decay time of the torque offset after a switch [s]', minimum=0.0)
+        for name, cls in CONTROLLERS.items():
+            for parameter, default in cls.defaults(self.scenario).items():
+                spec = next(p for p in cls.parameters if p.name == parameter)
+                declare(self, f'{name}.{parameter}', default, spec.description, minimum=spec.minimum,
+                        maximum=spec.maximum, choices=spec.choices)
+        try:
+            self.switch = BumplessSwitch(self.build(self.controller_name, {}), handover)
+        except ValueError as error:
+            raise ConfigurationError(str(error)) from None
+        self.desired = {}            # stamp [ns] -> (q_d, dq_d, ddq_d)
+        self.pending_state = None
+        self.last_answer = None      # (stamp, command message)
+        self.publisher = self.create_publisher(JointState, qos.JOINT_COMMANDS, qos.CONTROL_QOS)
+        self.create_subscription(JointState, qos.JOINT_STATES, self.on_state, qos.CONTROL_QOS)
+        self.create_subscription(JointTrajectory, qos.DESIRED, self.on_desired, qos.DESIRED_QOS)
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+
+    def build(self, name: str, changes: dict):
+        """A controller ``name`` from its declared parameters with ``changes`` (``<name>.<param>``: value)."""
+        cls = controller_class(name)
+        values = {p.name: changes.get(f'{name}.{p.name}', self.get_parameter(f'{name}.{p.name}').value)
+                  for p in cls.parameters}
+        return cls.from_scenario(self.scenario, **values)
+
+    def on_set_parameters(self, parameters) -> SetParametersResult:
+        changes = {p.name: p.value for p in parameters}
+        name = changes.get('controller', self.controller_name)
+        try:
+            touched = {key.split('.')[0] for key in changes if '.' in key} | {name}
+            built = {controller: self.build(controller, changes) for controller in touched if controller in CONTROLLERS}
+            if name not in built:
+                raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {name!r}")
+        except ValueError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        if 'handover_time' in changes:      # its range (>= 0) is checked by rclpy from the descriptor
+            self.switch.handover_time = changes['handover_time']
+        if name != self.controller_name or any(key.startswith(name + '.') for key in changes):
+            self.switch.switch(built[name])
+            self.get_logger().info(f'switching to {name}')
+        self.controller_name = name
+        return SetParametersResult(successful=True)
+
+    def on_desired(self, msg: JointTrajectory) -> None:
+        for stamp, q_d, dq_d, ddq_d in desired_points(msg):
+            self.desired[stamp] = (q_d, dq_d, ddq_d)
+        if self.pending_state is not None:
+            self.on_state(self.pending_state)
+
+    def on_state(self, msg: JointState) -> None:
+        stamp, q, dq, _ = joint_state_arrays(msg)
+        if self.last_answer is not None and self.last_answer[0] == stamp:
+            self.publisher.publish(self.last_answer[1])
+            return
+        desired = self.desired.pop(stamp, None)
+        if desired is None:
+            self.pending_state = msg
+            return
+        self.pending_state = None
+        for old in [s for s in self.desired if s < stamp]:
+            del self.desired[old]
+        command = joint_state_msg(stamp, effort=self.switch.compute(seconds(stamp), q, dq, *desired))
+        self.last_answer = (stamp, command)
+        self.publisher.publish(command)
+
+
+def _main_for(controller: str, node_name: str | None = None):
+    def main(args=None):
+        class Preset(ControllerNode):
+            def __init__(self, **options):
+                super().__init__(controller, node_name, **options)
+        Preset.__name__ = node_name or f'{controller}_controller'
+        raise SystemExit(run_node(Preset, args))
+    return main
+
+
+robust_main = _main_for('robust')
+pid_main = _main_for('pid')
+fopid_main = _main_for('fopid')
+adaptive_optimal_main = _main_for('adaptive_optimal')
+host_main = _main_for('robust', 'controller_host')

@@ -1,0 +1,137 @@
+"""Graph runner: plant, trajectory and controller nodes composed in one process on one EventsExecutor.
+
+``run_graph`` runs a scenario to its end in lockstep (by default) and returns the same ``RunRecord`` as the
+offline engine, assembled by a collector node from /joint_states, /desired and /joint_commands. Each run has
+its own rclpy context; the DDS domain is ``ROS_DOMAIN_ID`` (default 0) and discovery is kept on this host
+(``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless set otherwise).
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+import rclpy
+import yaml
+from rclpy.context import Context
+from rclpy.experimental.events_executor import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from trajectory_msgs.msg import JointTrajectory
+
+from cyl_msgs_util import qos
+from cyl_msgs_util.conversions import desired_points, joint_state_arrays
+from cyl_sim.plant_node import PlantNode
+from cyl_sim.trajectory_node import TrajectoryNode
+
+from .controller_node import ControllerNode
+from .engine import RunRecord
+
+
+class Collector(Node):
+    """Gathers every tick's state, desired and command into arrays indexed by tick."""
+
+    def __init__(self, scenario, **node_options):
+        super().__init__('collector', **node_options)
+        self.period_ns = scenario.period_ns
+        count = scenario.num_ticks + 1
+        self.arrays = {name: np.full((count, 3), np.nan) for name in ('q', 'dq', 'q_d', 'dq_d', 'ddq_d', 'tau')}
+        self.create_subscription(JointState, qos.JOINT_STATES, self.on_state, qos.CONTROL_QOS)
+        self.create_subscription(JointState, qos.JOINT_COMMANDS, self.on_command, qos.CONTROL_QOS)
+        self.create_subscription(JointTrajectory, qos.DESIRED, self.on_desired, qos.DESIRED_QOS)
+
+    def _tick(self, stamp: int):
+        tick = stamp // self.period_ns
+        return tick if 0 <= tick < len(self.arrays['q']) else None
+
+    def on_state(self, msg):
+        stamp, q, dq, _ = joint_state_arrays(msg)
+        if (tick := self._tick(stamp)) is not None:
+            self.arrays['q'][tick], self.arrays['dq'][tick] = q, dq
+
+    def on_command(self, msg):
+        stamp, _, _, effort = joint_state_arrays(msg)
+        if (tick := self._tick(stamp)) is not None:
+            self.arrays['tau'][tick] = effort
+
+    def on_desired(self, msg):
+        for stamp, q_d, dq_d, ddq_d in desired_points(msg):
+            if (tick := self._tick(stamp)) is not None:
+                self.arrays['q_d'][tick], self.arrays['dq_d'][tick], self.arrays['ddq_d'][tick] = q_d, dq_d, ddq_d
+
+    def record(self) -> RunRecord:
+        missing = [name for name, values in self.arrays.items() if np.isnan(values).any()]
+        if missing:
+            raise RuntimeError(f"graph run incomplete: missing samples of {', '.join(missing)}")
+        return RunRecord(time=np.arange(len(self.arrays['q'])) * self.period_ns / 1e9, **self.arrays)
+
+
+@contextmanager
+def isolated_context(domain_id: int | None = None):
+    """A fresh rclpy context on ``domain_id`` (default: ROS_DOMAIN_ID or 0), discovery limited to localhost."""
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    context = Context()
+    if domain_id is None:
+        domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0'))
+    rclpy.init(context=context, domain_id=domain_id)
+    try:
+        yield context
+    finally:
+        context.try_shutdown()
+
+
+def scenario_file(config: dict, directory: Path) -> Path:
+    """Write a resolved scenario mapping as YAML, for the nodes' ``scenario`` parameter."""
+    path = directory / f"{config['name']}.yaml"
+    path.write_text(yaml.safe_dump(config))
+    return path
+
+
+def run_graph(scenario, controller: str, overrides: dict | None = None, mode: str = 'lockstep',
+              real_time_factor: float = 1.0, domain_id: int | None = None, timeout: float = 600.0,
+              extra_nodes=(), progress=None) -> RunRecord:
+    """Run ``scenario`` through the ROS graph with ``controller`` (its parameters ``overrides``).
+
+    ``extra_nodes``: callables ``(context) -> Node`` added to the executor (a recorder, say).
+    ``progress(tick, N)`` is called about every 1000 ticks.
+    """
+    with tempfile.TemporaryDirectory() as tmp, isolated_context(domain_id) as context:
+        common = [Parameter('scenario', value=str(scenario_file(scenario.config, Path(tmp))))]
+        plant = PlantNode(context=context, parameter_overrides=common + [
+            Parameter('mode', value=mode), Parameter('real_time_factor', value=float(real_time_factor))])
+        controller_params = [Parameter(f'{controller}.{key}', value=value) for key, value in (overrides or {}).items()]
+        nodes = [plant, TrajectoryNode(context=context, parameter_overrides=common),
+                 ControllerNode(controller, context=context, parameter_overrides=common + controller_params),
+                 Collector(scenario, context=context)]
+        nodes += [factory(context) for factory in extra_nodes]
+        executor = EventsExecutor(context=context)
+        for node in nodes:
+            executor.add_node(node)
+        deadline = time.monotonic() + timeout
+        reported = 0
+        try:
+            while not plant.done:
+                executor.spin_once(timeout_sec=0.05)
+                if progress is not None and plant.plant.tick >= reported + 1000:
+                    reported = plant.plant.tick
+                    progress(reported, scenario.num_ticks)
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f'graph run did not finish within {timeout:g} s (tick {plant.plant.tick})')
+            for _ in range(20):            # deliver the last messages to the collector
+                executor.spin_once(timeout_sec=0.01)
+            return nodes[3].record()
+        finally:
+            executor.shutdown()
+            for node in nodes:
+                node.destroy_node()
+
+
+def run_spec_graph(spec, scenario_overrides: dict | None = None):
+    """(record, metrics row) of an experiments.RunSpec run through the graph."""
+    scenario, controller = spec.build(scenario_overrides)
+    record = run_graph(scenario, spec.controller, spec.overrides)
+    return record, spec.describe(controller, scenario) | {'bag': None} | record.metrics()

@@ -1,0 +1,88 @@
+"""What every node shell shares: declared parameters with descriptors, the scenario parameters, and ``main``.
+
+A node's constants are ROS parameters declared with a description and, where one exists, a range. The scenario
+is the ``scenario`` parameter (paper, nominal or a YAML file) with every scenario key (``duration``,
+``nominal.m3``, ...) also declared, so one parameter file configures every node alike.
+"""
+from __future__ import annotations
+
+import math
+import sys
+
+import rclpy
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental.events_executor import EventsExecutor
+
+from cyl_sim.scenario import SCENARIO_KEY_DOCS, ScenarioError, build_scenario, flatten, resolve_config, unflatten
+
+EXIT_CONFIG_ERROR = 2
+
+
+class ConfigurationError(ValueError):
+    """A node's parameters do not make a valid configuration; the message names the parameter."""
+
+
+def descriptor(description: str, minimum=None, maximum=None, choices=None, integer=False,
+               read_only=False) -> ParameterDescriptor:
+    """A ParameterDescriptor with a range when bounds are given (rclpy then refuses values outside it)."""
+    text = description + (f" (one of: {', '.join(choices)})" if choices else '')
+    result = ParameterDescriptor(description=text, read_only=read_only)
+    if minimum is not None or maximum is not None:
+        if integer:
+            result.integer_range = [IntegerRange(from_value=int(minimum if minimum is not None else -2 ** 63),
+                                                 to_value=int(maximum if maximum is not None else 2 ** 63 - 1))]
+        else:
+            result.floating_point_range = [FloatingPointRange(
+                from_value=float(minimum if minimum is not None else -math.inf),
+                to_value=float(maximum if maximum is not None else math.inf))]
+    return result
+
+
+def declare(node, name: str, default, description: str, **limits):
+    """Declare one parameter and return its value; a value of the wrong type is a ConfigurationError."""
+    try:
+        value = node.declare_parameter(name, default, descriptor(description, **limits)).value
+    except (rclpy.exceptions.InvalidParameterTypeException, rclpy.exceptions.InvalidParameterValueException,
+            TypeError) as error:
+        raise ConfigurationError(f'parameter {name}: {error}') from None
+    choices = limits.get('choices')
+    if choices and value not in choices:
+        raise ConfigurationError(f"parameter {name} must be one of {', '.join(choices)}, got {value!r}")
+    return value
+
+
+def declare_scenario(node):
+    """Declare ``scenario`` and every scenario key; return the Scenario they describe."""
+    source = declare(node, 'scenario', 'paper', 'scenario: paper, nominal or a YAML file merged over paper',
+                     read_only=True)
+    try:
+        base = resolve_config(source)
+        values = {key: declare(node, key, value, SCENARIO_KEY_DOCS[key], read_only=True)
+                  for key, value in flatten(base).items()}
+        return build_scenario(resolve_config(source, unflatten(values)))
+    except ScenarioError as error:
+        raise ConfigurationError(str(error)) from None
+
+
+def run_node(node_class, args=None) -> int:
+    """``main`` of a node executable: init, build, spin on an EventsExecutor until done or Ctrl-C; exit status."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = node_class()
+        executor = EventsExecutor()
+        executor.add_node(node)
+        while rclpy.ok() and not getattr(node, 'done', False):
+            executor.spin_once(timeout_sec=0.1)
+        return getattr(node, 'exit_status', 0)
+    except ConfigurationError as error:
+        print(f'{node_class.__name__}: error: {error}', file=sys.stderr)
+        return EXIT_CONFIG_ERROR
+    except (KeyboardInterrupt, ExternalShutdownException):
+        return 0
+    finally:
+        if node is not None:
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()

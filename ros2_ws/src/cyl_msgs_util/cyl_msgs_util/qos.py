@@ -1,0 +1,18 @@
+"""QoS profiles and topic names of the workbench graph."""
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+JOINT_STATES = '/joint_states'
+JOINT_COMMANDS = '/joint_commands'
+DESIRED = '/desired'
+CLOCK = '/clock'
+DIAGNOSTICS = '/diagnostics'
+
+#: state and command: every message matters (lockstep waits for each), so reliable with room for bursts
+CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.VOLATILE)
+#: desired windows: late joiners get the recent windows
+DESIRED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=4, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: /clock: reliable publisher, compatible with rclpy's best-effort time source subscription
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)

@@ -1,0 +1,410 @@
+"""Bag I/O round trips: cyl_msgs_util writes, and its reader, rosbags and mcap_ros2 read back."""
+
+import array
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from builtin_interfaces.msg import Duration, Time
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rclpy.duration import Duration as RclpyDuration
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
+from rosbags.rosbag2 import Reader as RosbagsReader
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from cyl_msgs_util import bag_writer
+from cyl_msgs_util.bag_reader import TruncatedBagWarning, bag_info, read_bag, read_messages
+from cyl_msgs_util.bag_writer import BagWriter, OfferedQos
+from cyl_msgs_util.msg_definitions import (
+    DEFINITION_DELIMITER, field_type_dependencies, full_definition, interface_file, type_hash)
+
+RATE_HZ = 1000
+DURATION_S = 3
+START_NS = 1_700_000_000 * 1_000_000_000
+JOINTS = ['theta', 'z', 'r']  # base rotation (rad), lift (m), radial reach (m)
+TOPIC_TYPES = {
+    '/joint_states': 'sensor_msgs/msg/JointState',
+    '/arm_controller/joint_trajectory': 'trajectory_msgs/msg/JointTrajectory',
+    '/clock': 'rosgraph_msgs/msg/Clock',
+}
+COMPRESSIONS = ['zstd', 'lz4', 'none']
+TEST_CHUNK_SIZE = 128 * 1024  # bytes; several chunks per bag
+
+
+def _stamp(time_ns: int) -> Time:
+    return Time(sec=time_ns // 1_000_000_000, nanosec=time_ns % 1_000_000_000)
+
+
+def _messages_at(step: int):
+    """The three messages of one 1 ms step: (topic, message) pairs with varied field values."""
+    time_ns = START_NS + step * 1_000_000
+    phase = 2 * math.pi * step / RATE_HZ
+    header = Header(stamp=_stamp(time_ns), frame_id='base_link')
+    joint_state = JointState(
+        header=header, name=JOINTS,
+        position=[math.sin(phase), 0.3 + 0.1 * math.cos(phase), 0.5 + step * 1e-6],
+        velocity=[math.cos(phase), -0.1 * math.sin(phase), 1e-3],
+        effort=[0.1 * step, -2.5, 1e-300])
+    points = [
+        JointTrajectoryPoint(
+            positions=[math.sin(phase + k), 0.3, 0.5], velocities=[0.0, float(k), -1.0],
+            accelerations=[], effort=[],
+            time_from_start=Duration(sec=k, nanosec=(step * 1000 + k) % 1_000_000_000))
+        for k in range(1 + step % 3)
+    ]
+    trajectory = JointTrajectory(header=header, joint_names=JOINTS, points=points)
+    return [('/joint_states', joint_state), ('/arm_controller/joint_trajectory', trajectory),
+            ('/clock', Clock(clock=_stamp(time_ns)))]
+
+
+@pytest.fixture(scope='module')
+def originals():
+    """All messages written: (topic, type_name, log_time_ns, message, cdr_bytes), in order."""
+    records = []
+    for step in range(RATE_HZ * DURATION_S):
+        for topic, message in _messages_at(step):
+            records.append((topic, TOPIC_TYPES[topic], START_NS + step * 1_000_000, message,
+                            serialize_message(message)))
+    return records
+
+
+def _write_bag(path, records, compression, chunk_size=TEST_CHUNK_SIZE):
+    with BagWriter(path, compression=compression, chunk_size=chunk_size) as writer:
+        for topic, type_name in TOPIC_TYPES.items():
+            writer.add_topic(topic, type_name, OfferedQos(depth=100 if topic == '/clock' else 10))
+        for topic, _, log_time_ns, _, raw in records:
+            writer.write(topic, raw, log_time_ns)
+    return path
+
+
+@pytest.fixture(scope='module', params=COMPRESSIONS)
+def bag(request, originals, tmp_path_factory):
+    """A closed bag directory of all originals, one per compression: (compression, path)."""
+    path = tmp_path_factory.mktemp(request.param) / 'cyl_run'
+    return request.param, _write_bag(path, originals, request.param)
+
+
+def _raw_records(records):
+    return [(topic, type_name, time_ns, raw) for topic, type_name, time_ns, _, raw in records]
+
+
+def _messages_by_topic(records):
+    return _by_topic((topic, (time_ns, message)) for topic, _, time_ns, message, _ in records)
+
+
+def _by_topic(items):
+    grouped = {}
+    for topic, value in items:
+        grouped.setdefault(topic, []).append(value)
+    return grouped
+
+
+def _assert_same_fields(expected, actual, where='msg'):
+    """Every field of rclpy message ``expected`` equals the same-named attribute of ``actual``."""
+    for field in expected.get_fields_and_field_types():
+        want, got, path = getattr(expected, field), getattr(actual, field), f'{where}.{field}'
+        if hasattr(want, 'get_fields_and_field_types'):
+            _assert_same_fields(want, got, path)
+        elif isinstance(want, (list, array.array, np.ndarray)):
+            assert len(want) == len(got), path
+            for index, (want_item, got_item) in enumerate(zip(want, got)):
+                if hasattr(want_item, 'get_fields_and_field_types'):
+                    _assert_same_fields(want_item, got_item, f'{path}[{index}]')
+                else:
+                    assert want_item == got_item, f'{path}[{index}]'
+        else:
+            assert want == got, path
+
+
+def _rosbags_deserialize(typestore, raw, type_name):
+    """rosbags' CDR deserialiser, tolerating trailing bytes after the message.
+
+    rmw_fastrtps' rmw_serialize (behind rclpy.serialization.serialize_message) reports its size
+    estimate as the buffer length, so e.g. a JointTrajectory ends with 12 unused bytes per point,
+    which rosbags' Typestore.deserialize_cdr rejects ("CDR message size mismatch").
+    """
+    assert bytes(raw[:2]) == b'\x00\x01'  # CDR little-endian encapsulation
+    msgdef = typestore.get_msgdef(type_name)
+    message, end = msgdef.deserialize_cdr_le(memoryview(raw)[4:], 0, msgdef.cls, typestore)
+    assert 4 + end <= len(raw)
+    return message
+
+
+def test_own_reader_returns_written_bytes_in_log_time_order(bag, originals):
+    _, path = bag
+    expected = _raw_records(originals)
+    assert [tuple(message) for message in read_bag(path)] == expected
+    assert [tuple(message) for message in read_bag(path / 'cyl_run_0.mcap')] == expected
+    only_clock = [message for message in expected if message[0] == '/clock']
+    assert [tuple(message) for message in read_bag(path, topics=['/clock'])] == only_clock
+
+
+def test_read_messages_deserialises_equal_messages(bag, originals):
+    _, path = bag
+    decoded = list(read_messages(path))
+    assert len(decoded) == len(originals)
+    for (topic, message, time_ns), original in zip(decoded, originals):
+        assert (topic, time_ns, message) == (original[0], original[2], original[3])
+
+
+def test_rosbags_reads_every_field(bag, originals):
+    _, path = bag
+    typestore = get_typestore(Stores.ROS2_JAZZY)
+    with RosbagsReader(path) as reader:
+        assert reader.message_count == len(originals)
+        connections = {connection.topic: connection for connection in reader.connections}
+        assert {topic: c.msgtype for topic, c in connections.items()} == TOPIC_TYPES
+        for topic, connection in connections.items():
+            assert connection.digest == type_hash(TOPIC_TYPES[topic])
+            (qos,) = connection.ext.offered_qos_profiles
+            assert (qos.history.name, qos.reliability.name, qos.durability.name) == (
+                'KEEP_LAST', 'RELIABLE', 'VOLATILE')
+            assert qos.depth == (100 if topic == '/clock' else 10)
+        decoded = _by_topic(
+            (connection.topic, (time_ns, _rosbags_deserialize(typestore, raw, connection.msgtype)))
+            for connection, time_ns, raw in reader.messages())
+    expected = _messages_by_topic(originals)
+    assert {topic: len(items) for topic, items in decoded.items()} == {
+        topic: len(items) for topic, items in expected.items()}
+    for topic, items in expected.items():
+        for (want_ns, want), (got_ns, got) in zip(items, decoded[topic]):
+            assert got_ns == want_ns
+            _assert_same_fields(want, got, topic)
+
+
+def test_mcap_ros2_decodes_with_embedded_schema(bag, originals):
+    compression, path = bag
+    with open(path / 'cyl_run_0.mcap', 'rb') as stream:
+        reader = make_reader(stream, decoder_factories=[DecoderFactory()])
+        header, summary = reader.get_header(), reader.get_summary()
+        decoded = _by_topic(
+            (channel.topic, (message.log_time, schema, channel, value))
+            for schema, channel, message, value in reader.iter_decoded_messages())
+    assert header.profile == 'ros2' and 'cyl_msgs_util' in header.library
+    assert len(summary.chunk_indexes) > 1
+    chunk_compression = {'none': '', 'zstd': 'zstd', 'lz4': 'lz4'}[compression]
+    assert {index.compression for index in summary.chunk_indexes} == {chunk_compression}
+    assert all(index.message_index_offsets for index in summary.chunk_indexes)
+    for topic, items in _messages_by_topic(originals).items():
+        assert len(decoded[topic]) == len(items)
+        for (want_ns, want), (got_ns, schema, channel, got) in zip(items, decoded[topic]):
+            assert got_ns == want_ns
+            assert (schema.name, schema.encoding, channel.message_encoding) == (
+                TOPIC_TYPES[topic], 'ros2msg', 'cdr')
+            _assert_same_fields(want, got, topic)
+
+
+def test_metadata_yaml_matches_file(bag, originals):
+    _, path = bag
+    metadata = yaml.safe_load((path / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    with open(path / 'cyl_run_0.mcap', 'rb') as stream:
+        reader = make_reader(stream)
+        summary = reader.get_summary()
+        (record,) = [m for m in reader.iter_metadata() if m.name == 'rosbag2']
+    statistics = summary.statistics
+    counts_in_file = {summary.channels[channel_id].topic: count
+                      for channel_id, count in statistics.channel_message_counts.items()}
+    first_ns, last_ns = originals[0][2], originals[-1][2]
+
+    assert yaml.safe_load(record.metadata['serialized_metadata']) == metadata
+    assert (metadata['version'], metadata['storage_identifier'], metadata['ros_distro']) == (
+        9, 'mcap', 'jazzy')
+    assert metadata['relative_file_paths'] == ['cyl_run_0.mcap']
+    assert metadata['message_count'] == statistics.message_count == len(originals)
+    assert metadata['starting_time'] == {'nanoseconds_since_epoch': first_ns}
+    assert metadata['duration'] == {'nanoseconds': last_ns - first_ns}
+    assert (statistics.message_start_time, statistics.message_end_time) == (first_ns, last_ns)
+    (file_info,) = metadata['files']
+    assert file_info == {'path': 'cyl_run_0.mcap', 'starting_time': metadata['starting_time'],
+                         'duration': metadata['duration'], 'message_count': len(originals)}
+    assert {t['topic_metadata']['name']: t['message_count']
+            for t in metadata['topics_with_message_count']} == counts_in_file
+    for topic_info in metadata['topics_with_message_count']:
+        topic_metadata = topic_info['topic_metadata']
+        assert topic_metadata['type'] == TOPIC_TYPES[topic_metadata['name']]
+        assert topic_metadata['serialization_format'] == 'cdr'
+        assert re.fullmatch(r'RIHS01_[0-9a-f]{64}', topic_metadata['type_description_hash'])
+    for channel in summary.channels.values():
+        (qos,) = yaml.safe_load(channel.metadata['offered_qos_profiles'])
+        assert (qos['history'], qos['reliability'], qos['durability']) == (
+            'keep_last', 'reliable', 'volatile')
+        assert channel.metadata['topic_type_hash'] == type_hash(TOPIC_TYPES[channel.topic])
+
+    info = bag_info(path)
+    assert (info['message_count'], info['start_ns'], info['duration_ns'], info['truncated']) == (
+        len(originals), first_ns, last_ns - first_ns, False)
+    assert info['topics'] == {topic: {'type': TOPIC_TYPES[topic], 'message_count': count}
+                              for topic, count in counts_in_file.items()}
+
+
+@pytest.mark.parametrize('type_name', sorted(set(TOPIC_TYPES.values())))
+def test_full_definition_equals_rosbags_generated_definition(type_name):
+    definition = full_definition(type_name)
+    generated, _ = get_typestore(Stores.ROS2_JAZZY).generate_msgdef(type_name, ros_version=2)
+    sections = re.findall(r'^MSG: (\S+)$', definition, flags=re.MULTILINE)
+    assert sections == re.findall(r'^MSG: (\S+)$', generated, flags=re.MULTILINE)
+    # Same types parsed from our text (comments, constants, short names) as from rosbags' own.
+    assert get_types_from_msg(definition, type_name) == get_types_from_msg(generated, type_name)
+
+
+def test_full_definition_has_rosbag2_layout():
+    def msg_text(type_name):
+        return interface_file(type_name, '.msg').read_text()
+
+    def section(type_name):
+        package, _, name = type_name.split('/')
+        return f'\n{DEFINITION_DELIMITER}\nMSG: {package}/{name}\n' + msg_text(type_name)
+
+    joint_state = full_definition('sensor_msgs/msg/JointState')
+    assert joint_state == (msg_text('sensor_msgs/msg/JointState') + section('std_msgs/msg/Header')
+                           + section('builtin_interfaces/msg/Time'))
+    assert len(DEFINITION_DELIMITER) == 80 and set(DEFINITION_DELIMITER) == {'='}
+    assert full_definition('sensor_msgs/JointState') == joint_state
+    assert full_definition('sensor_msgs/msg/JointState') is joint_state  # cached
+    # Unqualified same-package names in bounded arrays: 'FloatingPointRange[<=1] ...'.
+    descriptor = full_definition('rcl_interfaces/msg/ParameterDescriptor')
+    assert 'MSG: rcl_interfaces/FloatingPointRange' in descriptor
+
+
+def test_field_type_dependencies_understands_msg_syntax():
+    text = '\n'.join([
+        '# comment mentioning geometry_msgs/Pose pose',
+        'Header header',
+        'uint8 MODE_A=1  # constant',
+        'string<=8 NAME="x#y"',
+        'float64[] positions',
+        'float64[<=3] dimensions',
+        'int32[9] grid',
+        'Point[<=2] limits',
+        'geometry_msgs/msg/Twist[4] twists',
+        '  builtin_interfaces/Time stamp',
+        '',
+        'wstring label',
+    ])
+    assert field_type_dependencies(text, 'my_pkg') == [
+        'builtin_interfaces/Time', 'geometry_msgs/Twist', 'my_pkg/Point', 'std_msgs/Header']
+
+
+def test_type_hash_is_jazzy_rihs01():
+    # Value also reported by rclpy graph queries (TopicEndpointInfo.topic_type_hash) in Jazzy.
+    assert type_hash('sensor_msgs/msg/JointState') == (
+        'RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e')
+
+
+def test_truncated_bag_recovers_prefix_with_warning(originals, tmp_path):
+    records = originals[:3000]
+    complete = _write_bag(tmp_path / 'complete', records, 'zstd', chunk_size=8 * 1024)
+    data = (complete / 'complete_0.mcap').read_bytes()
+    killed = tmp_path / 'killed'  # as a killed writer leaves it: no metadata.yaml, cut file
+    killed.mkdir()
+    (killed / 'killed_0.mcap').write_bytes(data[:int(len(data) * 0.6)])
+    expected = _raw_records(records)
+
+    for path in (killed, killed / 'killed_0.mcap'):
+        with pytest.warns(TruncatedBagWarning, match='truncated.*recovered') as caught:
+            recovered = [tuple(message) for message in read_bag(path)]
+        assert 0 < len(recovered) < len(records)
+        assert recovered == expected[:len(recovered)]
+        assert f'recovered {len(recovered)} messages' in str(caught[0].message)
+
+    info = bag_info(killed)
+    assert info['truncated'] and info['message_count'] == len(recovered)
+    assert info['start_ns'] == records[0][2]
+
+
+CHILD_WRITER = r'''
+import struct, sys
+from cyl_msgs_util.bag_writer import BagWriter
+writer = BagWriter(sys.argv[1], compression='lz4', chunk_size=4096)
+writer.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
+for step in range(2_000_000):
+    time_ns = step * 1_000_000
+    # CDR little-endian encapsulation, then builtin_interfaces/Time {int32 sec, uint32 nanosec}
+    cdr = b'\x00\x01\x00\x00' + struct.pack('<iI', *divmod(time_ns, 10**9))
+    writer.write('/clock', cdr, time_ns)
+    if step == 5000:
+        print(step, flush=True)
+'''
+
+
+def test_killed_writer_leaves_complete_chunks_readable(tmp_path):
+    environment = dict(os.environ, PYTHONPATH=str(Path(bag_writer.__file__).parents[1]))
+    child = subprocess.Popen([sys.executable, '-c', CHILD_WRITER, str(tmp_path / 'bag')],
+                             stdout=subprocess.PIPE, text=True, env=environment)
+    try:
+        written_before_kill = int(child.stdout.readline())
+    finally:
+        child.send_signal(signal.SIGKILL)
+        child.wait()
+    with pytest.warns(TruncatedBagWarning, match='truncated'):
+        recovered = list(read_messages(tmp_path / 'bag'))
+    # Only the open chunk (4 KiB, < 100 Clock records) may be lost.
+    assert len(recovered) >= written_before_kill - 100
+    for step, (topic, message, time_ns) in enumerate(recovered):
+        assert (topic, time_ns) == ('/clock', step * 1_000_000)
+        assert (message.clock.sec, message.clock.nanosec) == divmod(time_ns, 1_000_000_000)
+
+
+def test_offered_qos_from_rclpy_profile():
+    profile = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=4,
+                         reliability=ReliabilityPolicy.BEST_EFFORT,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                         deadline=RclpyDuration(seconds=1.5))
+    recorded = OfferedQos.from_rclpy(profile).as_rosbag2_dict()
+    assert recorded == {
+        'history': 'keep_last', 'depth': 4, 'reliability': 'best_effort',
+        'durability': 'transient_local', 'deadline': {'sec': 1, 'nsec': 500_000_000},
+        'lifespan': {'sec': 0, 'nsec': 0}, 'liveliness': 'system_default',
+        'liveliness_lease_duration': {'sec': 0, 'nsec': 0},
+        'avoid_ros_namespace_conventions': False}
+    assert OfferedQos().as_rosbag2_dict()['deadline'] == {'sec': 9223372036, 'nsec': 854775807}
+
+
+def test_unwritable_bag_directory_fails_at_once(tmp_path):
+    regular_file = tmp_path / 'not_a_directory'
+    regular_file.write_text('x')
+    with pytest.raises(OSError, match=re.escape(str(regular_file / 'bag'))):
+        BagWriter(regular_file / 'bag')
+    with pytest.raises(FileExistsError, match=re.escape(str(regular_file))):
+        BagWriter(regular_file)
+
+
+def test_non_empty_bag_directory_is_refused(tmp_path):
+    (tmp_path / 'old_bag').mkdir()
+    (tmp_path / 'old_bag' / 'metadata.yaml').write_text('x')
+    with pytest.raises(FileExistsError, match='not empty.*old_bag'):
+        BagWriter(tmp_path / 'old_bag')
+
+
+def test_writer_rejects_misuse(tmp_path):
+    writer = BagWriter(tmp_path / 'bag', compression='none')
+    writer.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
+    writer.add_topic('/clock', 'rosgraph_msgs/msg/Clock')  # identical: no-op
+    with pytest.raises(ValueError, match='/clock'):
+        writer.add_topic('/clock', 'sensor_msgs/msg/JointState')
+    with pytest.raises(ValueError, match='unknown topic.*/joint_states'):
+        writer.write('/joint_states', b'\x00\x01\x00\x00', 0)
+    with pytest.raises(LookupError, match='NoSuchType'):
+        writer.add_topic('/x', 'sensor_msgs/msg/NoSuchType')
+    with pytest.raises(ValueError, match='compression'):
+        BagWriter(tmp_path / 'other', compression='bz2')
+    with pytest.raises(ValueError, match='reliability'):
+        OfferedQos(reliability='sometimes')
+    writer.close()
+    writer.close()  # idempotent
+    with pytest.raises(ValueError, match='closed'):
+        writer.write('/clock', b'\x00\x01\x00\x00', 0)
+    assert bag_info(tmp_path / 'bag')['message_count'] == 0
