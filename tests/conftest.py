@@ -29,3 +29,18 @@ def excited():
                               'trajectory': EXCITING_TRAJECTORY, 'duration': 20.0})
     q, dq, _ = scenario.trajectory.sample(0.0)
     return load_scenario(scenario.config | {'initial': {'q': q.tolist(), 'dq': dq.tolist()}})
+
+
+@pytest.fixture
+def ros_domain(monkeypatch):
+    """A DDS domain of this test's own (also exported for subprocesses), discovery kept on localhost."""
+    import random
+    domain = random.Random().randrange(30, 230)
+    monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    return domain
+
+
+def short(scenario, duration):
+    """``scenario`` cut to ``duration`` seconds."""
+    return load_scenario(scenario.config | {'duration': duration})

@@ -10,7 +10,7 @@ from __future__ import annotations
 import os
 import tempfile
 import time
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -91,43 +91,97 @@ def scenario_file(config: dict, directory: Path) -> Path:
     return path
 
 
-def run_graph(scenario, controller: str, overrides: dict | None = None, mode: str = 'lockstep',
-              real_time_factor: float = 1.0, domain_id: int | None = None, timeout: float = 600.0,
-              extra_nodes=(), progress=None) -> RunRecord:
-    """Run ``scenario`` through the ROS graph with ``controller`` (its parameters ``overrides``).
+GRAPH_TOPICS = {qos.JOINT_STATES, qos.JOINT_COMMANDS, qos.DESIRED, qos.CLOCK}
+
+
+def wait_for_discovery(executor, nodes, deadline: float) -> None:
+    """Spin until every graph-topic publisher and subscription of ``nodes`` is matched, so nothing is lost."""
+    def unmatched():
+        for node in nodes:
+            for subscription in node.subscriptions:
+                if subscription.topic_name in GRAPH_TOPICS and subscription.get_publisher_count() == 0:
+                    yield subscription.topic_name
+            for publisher in node.publishers:
+                if publisher.topic_name in GRAPH_TOPICS and publisher.get_subscription_count() == 0:
+                    yield publisher.topic_name
+    while (missing := sorted(set(unmatched()))):
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"graph discovery incomplete: no peer on {', '.join(missing)}")
+        executor.spin_once(timeout_sec=0.01)
+
+
+class Graph:
+    """The composed graph of one run; use as a context manager, then ``run()`` (or ``start`` and ``spin_until``).
 
     ``extra_nodes``: callables ``(context) -> Node`` added to the executor (a recorder, say).
-    ``progress(tick, N)`` is called about every 1000 ticks.
     """
-    with tempfile.TemporaryDirectory() as tmp, isolated_context(domain_id) as context:
-        common = [Parameter('scenario', value=str(scenario_file(scenario.config, Path(tmp))))]
-        plant = PlantNode(context=context, parameter_overrides=common + [
-            Parameter('mode', value=mode), Parameter('real_time_factor', value=float(real_time_factor))])
-        controller_params = [Parameter(f'{controller}.{key}', value=value) for key, value in (overrides or {}).items()]
-        nodes = [plant, TrajectoryNode(context=context, parameter_overrides=common),
-                 ControllerNode(controller, context=context, parameter_overrides=common + controller_params),
-                 Collector(scenario, context=context)]
-        nodes += [factory(context) for factory in extra_nodes]
-        executor = EventsExecutor(context=context)
-        for node in nodes:
-            executor.add_node(node)
-        deadline = time.monotonic() + timeout
-        reported = 0
-        try:
-            while not plant.done:
-                executor.spin_once(timeout_sec=0.05)
-                if progress is not None and plant.plant.tick >= reported + 1000:
-                    reported = plant.plant.tick
-                    progress(reported, scenario.num_ticks)
-                if time.monotonic() > deadline:
-                    raise TimeoutError(f'graph run did not finish within {timeout:g} s (tick {plant.plant.tick})')
-            for _ in range(20):            # deliver the last messages to the collector
-                executor.spin_once(timeout_sec=0.01)
-            return nodes[3].record()
-        finally:
-            executor.shutdown()
-            for node in nodes:
-                node.destroy_node()
+
+    def __init__(self, scenario, controller: str, overrides: dict | None = None, mode: str = 'lockstep',
+                 real_time_factor: float = 1.0, domain_id: int | None = None, extra_nodes=()):
+        self.scenario, self.controller_name = scenario, controller
+        self._settings = dict(overrides=overrides or {}, mode=mode, real_time_factor=float(real_time_factor),
+                              domain_id=domain_id, extra_nodes=extra_nodes)
+        self._stack = ExitStack()
+
+    def __enter__(self) -> 'Graph':
+        settings = self._settings
+        tmp = Path(self._stack.enter_context(tempfile.TemporaryDirectory()))
+        context = self._stack.enter_context(isolated_context(settings['domain_id']))
+        common = [Parameter('scenario', value=str(scenario_file(self.scenario.config, tmp)))]
+        self.plant = PlantNode(context=context, parameter_overrides=common + [
+            Parameter('mode', value=settings['mode']), Parameter('autostart', value=False),
+            Parameter('real_time_factor', value=settings['real_time_factor'])])
+        gains = [Parameter(f'{self.controller_name}.{key}', value=value)
+                 for key, value in settings['overrides'].items()]
+        self.controller = ControllerNode(self.controller_name, context=context,
+                                         parameter_overrides=common + gains)
+        self.collector = Collector(self.scenario, context=context)
+        self.nodes = [self.plant, TrajectoryNode(context=context, parameter_overrides=common), self.controller,
+                      self.collector] + [factory(context) for factory in settings['extra_nodes']]
+        self.executor = EventsExecutor(context=context)
+        for node in self.nodes:
+            self.executor.add_node(node)
+        self._stack.callback(self._teardown)
+        return self
+
+    def __exit__(self, *exc_info):
+        self._stack.close()
+
+    def _teardown(self) -> None:
+        self.executor.shutdown()
+        for node in self.nodes:
+            node.destroy_node()
+
+    def start(self, timeout: float = 30.0) -> None:
+        """Wait until every node has discovered its peers, then let the plant publish its first state."""
+        wait_for_discovery(self.executor, self.nodes, time.monotonic() + timeout)
+        self.plant.start()
+
+    def spin_until(self, condition, timeout: float = 600.0, progress=None) -> None:
+        """Spin until ``condition()`` or the plant finishes; ``progress(tick, N)`` about every 1000 ticks."""
+        deadline, reported = time.monotonic() + timeout, 0
+        while not (self.plant.done or condition()):
+            self.executor.spin_once(timeout_sec=0.05)
+            if progress is not None and self.plant.plant.tick >= reported + 1000:
+                reported = self.plant.plant.tick
+                progress(reported, self.scenario.num_ticks)
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'graph run did not finish within {timeout:g} s (tick {self.plant.plant.tick})')
+
+    def run(self, timeout: float = 600.0, progress=None) -> RunRecord:
+        """Start, run to the end of the scenario and return the collected record."""
+        self.start()
+        self.spin_until(lambda: False, timeout, progress)
+        for _ in range(20):            # deliver the last messages to the collector
+            self.executor.spin_once(timeout_sec=0.01)
+        return self.collector.record()
+
+
+def run_graph(scenario, controller: str, overrides: dict | None = None, timeout: float = 600.0, progress=None,
+              **graph_options) -> RunRecord:
+    """Run ``scenario`` through the ROS graph with ``controller`` (its parameters ``overrides``); see ``Graph``."""
+    with Graph(scenario, controller, overrides, **graph_options) as graph:
+        return graph.run(timeout, progress)
 
 
 def run_spec_graph(spec, scenario_overrides: dict | None = None):

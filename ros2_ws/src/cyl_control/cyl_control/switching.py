@@ -27,6 +27,7 @@ class BumplessSwitch:
         self.last_torque = None
         self._incoming = None
         self._offset = None     # (switch time [s], torque offset)
+        self.last_switch_time = None   #: when the last hand-over happened [s]
 
     def switch(self, controller) -> None:
         """Hand over to ``controller`` (reset first) from the next tick on."""
@@ -36,6 +37,7 @@ class BumplessSwitch:
     def compute(self, t: float, q, dq, q_d, dq_d, ddq_d) -> np.ndarray:
         if self._incoming is not None:
             self.active, self._incoming = self._incoming, None
+            self.last_switch_time = t
             torque = self.active.compute(t, q, dq, q_d, dq_d, ddq_d)
             if self.last_torque is not None and self.handover_time > 0.0:
                 self._offset = (t, self.last_torque - torque)

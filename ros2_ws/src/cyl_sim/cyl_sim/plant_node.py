@@ -38,11 +38,18 @@ class PlantNode(Node):
         self.resend_period = declare(self, 'resend_period', 0.2,
                                      'lockstep: wall time before an unanswered state is published again [s]',
                                      minimum=1e-3, maximum=60.0)
+        self.autostart = declare(self, 'autostart', True,
+                                 'start by itself once wait_for_subscribers listen on /joint_states; false waits '
+                                 'for start() (a runner that first waits for discovery)', read_only=True)
+        self.wait_for_subscribers = declare(self, 'wait_for_subscribers', 1,
+                                            'autostart: /joint_states subscribers to wait for before the first '
+                                            'state', minimum=0, maximum=1000, integer=True, read_only=True)
         self.plant = self.scenario.make_plant()
         self.applied_torque = np.zeros(3)
         self.pending_torque = None       # free running: the command answering the current state
         self.done = False
         self.started = False
+        self.state_published = False
         self.state_publisher = self.create_publisher(JointState, qos.JOINT_STATES, qos.CONTROL_QOS)
         self.clock_publisher = self.create_publisher(Clock, qos.CLOCK, qos.CLOCK_QOS)
         self.create_subscription(JointState, qos.JOINT_COMMANDS, self.on_command, qos.CONTROL_QOS)
@@ -53,8 +60,18 @@ class PlantNode(Node):
         self.get_logger().info(f'{self.mode} plant, scenario {self.scenario.name}: {self.scenario.num_ticks} ticks '
                                f'of {self.scenario.period * 1e3:g} ms')
 
+    def start(self) -> None:
+        """Begin the run (with ``autostart`` false): publish the initial state now."""
+        self.started = True
+        self.publish_state()
+
     def publish_state(self) -> None:
         """Publish /clock and /joint_states for the current tick."""
+        if not self.started:
+            if not self.autostart or self.state_publisher.get_subscription_count() < self.wait_for_subscribers:
+                return
+            self.started = True
+        self.state_published = True
         stamp = self.plant.time_ns
         self.clock_publisher.publish(clock_msg(stamp))
         self.state_publisher.publish(joint_state_msg(stamp, self.plant.q, self.plant.dq, self.applied_torque))
@@ -87,8 +104,7 @@ class PlantNode(Node):
 
     def free_running_tick(self) -> None:
         """Wall-timer step: the command that answered the current state, else the last one held."""
-        if not self.started:
-            self.started = True
+        if not self.state_published:
             self.publish_state()
             return
         torque = self.applied_torque if self.pending_torque is None else self.pending_torque
