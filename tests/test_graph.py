@@ -135,3 +135,25 @@ def test_bad_parameter_on_the_command_line_exits_2(ros_domain):
     output, _ = process.communicate(timeout=30)
     assert process.returncode == 2, output
     assert 'robust.k' in output and 'Traceback' not in output
+
+
+def test_parameter_files_hold_the_paper_setup_and_every_parameter_is_described(paper, ros_domain):
+    from cyl_sim.plant_node import PlantNode
+    from rclpy.parameter import parameter_dict_from_yaml_file
+
+    share = Path(__file__).parents[1] / 'ros2_ws' / 'src'
+    overrides = []
+    for package in ('cyl_sim', 'cyl_control'):
+        overrides += parameter_dict_from_yaml_file(str(share / package / 'config' / 'paper.yaml'),
+                                                  use_wildcard=True).values()
+    overrides = [Parameter.from_parameter_msg(p) for p in overrides]
+    with isolated_context(ros_domain) as context:
+        nodes = [PlantNode(context=context, parameter_overrides=overrides),
+                 ControllerNode('robust', context=context, parameter_overrides=overrides)]
+        assert nodes[0].scenario.config == paper.config
+        assert nodes[1].switch.active.values == make_controller('robust', paper).values
+        for node in nodes:
+            for name in node._parameters:
+                if name != 'use_sim_time':
+                    assert node.describe_parameter(name).description, name
+            node.destroy_node()

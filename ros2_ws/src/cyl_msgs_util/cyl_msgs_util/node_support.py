@@ -6,6 +6,7 @@ is the ``scenario`` parameter (paper, nominal or a YAML file) with every scenari
 """
 from __future__ import annotations
 
+import array
 import math
 import sys
 
@@ -46,6 +47,8 @@ def declare(node, name: str, default, description: str, **limits):
     except (rclpy.exceptions.InvalidParameterTypeException, rclpy.exceptions.InvalidParameterValueException,
             TypeError) as error:
         raise ConfigurationError(f'parameter {name}: {error}') from None
+    if isinstance(value, array.array):       # rclpy returns DOUBLE_ARRAY / INTEGER_ARRAY values as array.array
+        value = value.tolist()
     choices = limits.get('choices')
     if choices and value not in choices:
         raise ConfigurationError(f"parameter {name} must be one of {', '.join(choices)}, got {value!r}")
