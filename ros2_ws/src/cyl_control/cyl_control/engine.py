@@ -1,8 +1,9 @@
 """Offline engine: a scenario's closed loop with one controller, no ROS.
 
 Tick k = 0..N at t_k = k h: the plant's state (q_k, dq_k) and the desired at t_k go to the controller, its torque
-tau_k is held over [t_k, t_k+1) (zero-order hold, RK4). tau_N is computed for the metrics but not applied. The ROS
-graph in lockstep mode performs exactly this sequence with the same core objects.
+tau_k, clamped to the plant's torque limits (``cyl_sim.safety``), is held over [t_k, t_k+1) (zero-order hold, RK4).
+tau_N is computed for the metrics but not applied. The ROS graph in lockstep mode performs exactly this sequence with
+the same core objects.
 """
 from __future__ import annotations
 
@@ -11,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cyl_sim.integrator import seconds
+from cyl_sim.safety import CommandGate, SafetyLimits
 
 from .metrics import compute_metrics
 
@@ -36,9 +38,13 @@ class RunRecord:
         return compute_metrics(self.time, self.error, self.tau)
 
 
-def run_offline(scenario, controller, progress=None) -> RunRecord:
-    """Simulate ``scenario`` under ``controller``; ``progress(k, N)`` is called every 1000 ticks if given."""
+def run_offline(scenario, controller, progress=None, limits: SafetyLimits = SafetyLimits()) -> RunRecord:
+    """Simulate ``scenario`` under ``controller``; ``progress(k, N)`` is called every 1000 ticks if given.
+
+    ``tau`` in the record is the torque the controller commanded; the plant receives it clamped to ``limits``.
+    """
     plant = scenario.make_plant()
+    gate = CommandGate(limits)
     controller.reset()
     count = scenario.num_ticks + 1
     samples = {name: np.empty((count, 3)) for name in ('q', 'dq', 'q_d', 'dq_d', 'ddq_d', 'tau')}
@@ -52,7 +58,7 @@ def run_offline(scenario, controller, progress=None) -> RunRecord:
         for name, value in zip(samples, (q, dq, q_d, dq_d, ddq_d, tau)):
             samples[name][k] = value
         if k < count - 1:
-            plant.step(tau)
+            plant.step(gate.clamp(tau))
         if progress is not None and k % 1000 == 0:
             progress(k, count - 1)
     return RunRecord(time=time, **samples)

@@ -172,6 +172,8 @@ class Graph:
         """Start, run to the end of the scenario and return the collected record."""
         self.start()
         self.spin_until(lambda: False, timeout, progress)
+        if self.plant.failure:
+            raise RuntimeError(f'plant stopped: {self.plant.failure}')
         for _ in range(20):            # deliver the last messages to the collector
             self.executor.spin_once(timeout_sec=0.01)
         return self.collector.record()

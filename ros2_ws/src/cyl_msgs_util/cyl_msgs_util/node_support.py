@@ -15,6 +15,7 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental.events_executor import EventsExecutor
 
+from cyl_msgs_util import qos
 from cyl_sim.scenario import SCENARIO_KEY_DOCS, ScenarioError, build_scenario, flatten, resolve_config, unflatten
 
 EXIT_CONFIG_ERROR = 2
@@ -89,3 +90,36 @@ def run_node(node_class, args=None) -> int:
             node.destroy_node()
         if rclpy.ok():
             rclpy.shutdown()
+
+
+class Diagnostics:
+    """Publishes one DiagnosticStatus named after the node on /diagnostics (diagnostic_msgs/DiagnosticArray)."""
+
+    OK, WARN, ERROR, STALE = (bytes([level]) for level in range(4))
+
+    def __init__(self, node):
+        from diagnostic_msgs.msg import DiagnosticArray
+        self._node = node
+        self._array_type = DiagnosticArray
+        self.publisher = node.create_publisher(DiagnosticArray, qos.DIAGNOSTICS, 10)
+
+    def report(self, level: bytes, message: str, **values) -> None:
+        from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
+        status = DiagnosticStatus(level=level, name=self._node.get_fully_qualified_name(), message=message,
+                                  hardware_id='cyl_manipulator',
+                                  values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+        array = self._array_type(status=[status])
+        array.header.stamp = self._node.get_clock().now().to_msg()
+        self.publisher.publish(array)
+
+
+def guarded(node, callback):
+    """``callback`` wrapped so that no exception escapes into the executor: it is logged (throttled) instead."""
+    def wrapper(*args):
+        try:
+            return callback(*args)
+        except Exception as error:          # noqa: BLE001 - a callback must never take the node down
+            node.get_logger().error(f'{callback.__name__} failed: {type(error).__name__}: {error}',
+                                    throttle_duration_sec=1.0)
+    wrapper.__name__ = callback.__name__
+    return wrapper

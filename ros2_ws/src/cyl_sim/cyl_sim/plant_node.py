@@ -5,12 +5,19 @@ the period that ended there. A /joint_commands message answers the state with th
 
 Modes (parameter ``mode``):
 - ``lockstep``: the plant advances one period only when the command stamped t_k has arrived, so a run is
-  deterministic and as fast as the graph allows; it re-publishes the state every ``resend_period`` s of wall time
-  until answered (covers discovery and start-up races).
-- ``free_running``: the plant steps on a wall timer at ``real_time_factor`` and holds the last command when none
-  arrived in time.
+  deterministic and as fast as the graph allows. It re-publishes the state every ``resend_period`` s of wall time
+  until answered, and gives up with an error (exit status 1) after ``lockstep_timeout`` s without an answer.
+- ``free_running``: the plant steps on a wall timer at ``real_time_factor``. It holds the last command when none
+  arrived in time; after ``command_timeout`` s of simulation time without a valid command the watchdog applies
+  ``safe_action`` (``zero`` torque or nominal ``gravity`` compensation) until valid commands return.
+
+The plant is the safety boundary (``cyl_sim.safety``): invalid, stale, future and duplicate commands are refused
+and counted, torques are clamped to ``torque_limit``, and leaving the workspace box or a non-finite state ends the
+run with an error after publishing the last state. Status and counters go to /diagnostics once a second.
 """
 from __future__ import annotations
+
+import time
 
 import numpy as np
 from rclpy.node import Node
@@ -18,47 +25,77 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
 from cyl_msgs_util import qos
-from cyl_msgs_util.conversions import clock_msg, joint_state_arrays, joint_state_msg
-from cyl_msgs_util.node_support import declare, declare_scenario, run_node
+from cyl_msgs_util.conversions import clock_msg, joint_state_msg, stamp_to_ns
+from cyl_msgs_util.node_support import ConfigurationError, Diagnostics, declare, declare_scenario, guarded, run_node
+
+from .model import gravity_vector
+from .safety import CommandGate, SafetyLimits, StateOutOfBounds
 
 MODES = ('lockstep', 'free_running')
+SAFE_ACTIONS = ('zero', 'gravity')
 
 
 class PlantNode(Node):
-    """Thin shell around ``cyl_sim.integrator.Plant``."""
+    """Thin shell around ``cyl_sim.integrator.Plant`` and ``cyl_sim.safety.CommandGate``."""
 
     def __init__(self, **node_options):
         super().__init__('plant', **node_options)
         self.scenario = declare_scenario(self)
+        period = self.scenario.period
         self.mode = declare(self, 'mode', 'lockstep', 'stepping: lockstep (wait for each command) or free_running',
                             choices=MODES, read_only=True)
         self.real_time_factor = declare(self, 'real_time_factor', 1.0,
                                         'free running: simulated seconds per wall second', minimum=1e-3,
-                                        maximum=1e3)
+                                        maximum=1e3, read_only=True)
         self.resend_period = declare(self, 'resend_period', 0.2,
                                      'lockstep: wall time before an unanswered state is published again [s]',
-                                     minimum=1e-3, maximum=60.0)
+                                     minimum=1e-3, maximum=60.0, read_only=True)
+        self.lockstep_timeout = declare(self, 'lockstep_timeout', 10.0,
+                                        'lockstep: wall time without an answer before the run stops with an '
+                                        'error [s]', minimum=1e-3, read_only=True)
+        self.command_timeout = declare(self, 'command_timeout', 2.0 * period,
+                                       'free running: simulation time without a valid command before the '
+                                       'watchdog applies safe_action [s]', minimum=0.0)
+        self.safe_action = declare(self, 'safe_action', 'zero', 'watchdog action: zero torque or nominal gravity '
+                                   'compensation', choices=SAFE_ACTIONS)
         self.autostart = declare(self, 'autostart', True,
                                  'start by itself once wait_for_subscribers listen on /joint_states; false waits '
                                  'for start() (a runner that first waits for discovery)', read_only=True)
         self.wait_for_subscribers = declare(self, 'wait_for_subscribers', 1,
                                             'autostart: /joint_states subscribers to wait for before the first '
                                             'state', minimum=0, maximum=1000, integer=True, read_only=True)
+        try:
+            limits = SafetyLimits(
+                torque_limit=tuple(declare(self, 'torque_limit', list(SafetyLimits.torque_limit),
+                                           'per-joint torque limit |tau_i| [N m, N, N]; commands are clamped',
+                                           read_only=True)),
+                radial_range=tuple(declare(self, 'radial_range', list(SafetyLimits.radial_range),
+                                           'allowed radial extension [r_min, r_max] of q2 [m]', read_only=True)),
+                vertical_range=tuple(declare(self, 'vertical_range', list(SafetyLimits.vertical_range),
+                                             'allowed vertical stroke [z_min, z_max] of q3 [m]', read_only=True)))
+        except ValueError as error:
+            raise ConfigurationError(str(error)) from None
+        self.gate = CommandGate(limits)
         self.plant = self.scenario.make_plant()
         self.applied_torque = np.zeros(3)
-        self.pending_torque = None       # free running: the command answering the current state
-        self.done = False
-        self.started = False
-        self.state_published = False
+        self.pending_torque = None       # free running: the admitted command answering the current state
+        self.last_command_tick = 0       # free running: tick of the last admitted command
+        self.watchdog_active = False
+        self.started = self.state_published = self.done = False
+        self.exit_status = 0
+        self.failure = None
+        self.last_progress = time.monotonic()
         self.state_publisher = self.create_publisher(JointState, qos.JOINT_STATES, qos.CONTROL_QOS)
         self.clock_publisher = self.create_publisher(Clock, qos.CLOCK, qos.CLOCK_QOS)
-        self.create_subscription(JointState, qos.JOINT_COMMANDS, self.on_command, qos.CONTROL_QOS)
+        self.diagnostics = Diagnostics(self)
+        self.create_subscription(JointState, qos.JOINT_COMMANDS, guarded(self, self.on_command), qos.CONTROL_QOS)
         if self.mode == 'lockstep':
-            self.timer = self.create_timer(self.resend_period, self.publish_state)
+            self.timer = self.create_timer(self.resend_period, guarded(self, self.lockstep_tick))
         else:
-            self.timer = self.create_timer(self.scenario.period / self.real_time_factor, self.free_running_tick)
+            self.timer = self.create_timer(period / self.real_time_factor, guarded(self, self.free_running_tick))
+        self.create_timer(1.0, guarded(self, self.report_status))
         self.get_logger().info(f'{self.mode} plant, scenario {self.scenario.name}: {self.scenario.num_ticks} ticks '
-                               f'of {self.scenario.period * 1e3:g} ms')
+                               f'of {period * 1e3:g} ms')
 
     def start(self) -> None:
         """Begin the run (with ``autostart`` false): publish the initial state now."""
@@ -66,7 +103,7 @@ class PlantNode(Node):
         self.publish_state()
 
     def publish_state(self) -> None:
-        """Publish /clock and /joint_states for the current tick."""
+        """Publish /clock and /joint_states for the current tick (once the run has started)."""
         if not self.started:
             if not self.autostart or self.state_publisher.get_subscription_count() < self.wait_for_subscribers:
                 return
@@ -79,42 +116,86 @@ class PlantNode(Node):
     def on_command(self, msg: JointState) -> None:
         if self.done:
             return
-        try:
-            stamp, _, _, effort = joint_state_arrays(msg)
-        except ValueError as error:
-            self.get_logger().warning(f'command refused: {error}', throttle_duration_sec=1.0)
-            return
-        if stamp != self.plant.time_ns or effort.shape != (3,) or not np.isfinite(effort).all():
+        torque, reason = self.gate.admit(self.plant.time_ns, stamp_to_ns(msg.header.stamp), msg.name, msg.effort)
+        if reason is not None:
+            self.get_logger().warning(f'command refused ({reason}); refused so far: {dict(self.gate.refused)}',
+                                      throttle_duration_sec=1.0)
             return
         if self.mode == 'lockstep':
-            self.advance(effort)
+            self.advance(torque)
         else:
-            self.pending_torque = effort
+            self.pending_torque = torque
+            self.last_command_tick = self.plant.tick
 
     def advance(self, torque) -> None:
-        """Apply ``torque`` over one period; at the last tick the run is complete."""
+        """Apply ``torque`` over one period and publish the new state; the last tick's command ends the run."""
         if self.plant.tick >= self.scenario.num_ticks:
             self.finish()
             return
-        self.plant.step(torque)
-        self.applied_torque = torque
+        try:
+            self.plant.step(torque)
+            self.applied_torque = torque
+            self.gate.check_state(self.plant.time_ns / 1e9, self.plant.q, self.plant.dq)
+        except (FloatingPointError, StateOutOfBounds) as error:
+            self.publish_state()
+            self.finish(failure=str(error))
+            return
+        self.last_progress = time.monotonic()
         self.publish_state()
-        if self.mode == 'lockstep':
-            self.timer.reset()
+
+    def lockstep_tick(self) -> None:
+        """Resend the unanswered state; stop with an error when no answer came for ``lockstep_timeout``."""
+        if self.started and time.monotonic() - self.last_progress > self.lockstep_timeout:
+            self.finish(failure=f'no command answered the state at t = {self.plant.time_ns / 1e9:g} s within '
+                                f'{self.lockstep_timeout:g} s (lockstep_timeout)')
+            return
+        if not self.started:
+            self.last_progress = time.monotonic()
+        self.publish_state()
 
     def free_running_tick(self) -> None:
-        """Wall-timer step: the command that answered the current state, else the last one held."""
+        """Wall-timer step: the command that answered the current state, else the last one held, else the watchdog."""
         if not self.state_published:
             self.publish_state()
             return
-        torque = self.applied_torque if self.pending_torque is None else self.pending_torque
-        self.pending_torque = None
+        if self.pending_torque is not None:
+            torque, self.pending_torque = self.pending_torque, None
+            self.set_watchdog(False)
+        elif (self.plant.tick - self.last_command_tick) * self.scenario.period > self.command_timeout:
+            self.set_watchdog(True)
+            torque = gravity_vector(self.scenario.nominal) if self.safe_action == 'gravity' else np.zeros(3)
+        else:
+            torque = self.applied_torque
         self.advance(torque)
 
-    def finish(self) -> None:
+    def set_watchdog(self, active: bool) -> None:
+        if active == self.watchdog_active:
+            return
+        self.watchdog_active = active
+        if active:
+            self.get_logger().warning(f'no valid command for {self.command_timeout:g} s: applying {self.safe_action}')
+            self.diagnostics.report(Diagnostics.WARN, f'watchdog: no valid command, {self.safe_action} torque',
+                                    time=self.plant.time_ns / 1e9)
+        else:
+            self.get_logger().info('valid commands again: watchdog released')
+            self.diagnostics.report(Diagnostics.OK, 'commands resumed', time=self.plant.time_ns / 1e9)
+
+    def report_status(self) -> None:
+        level, message = ((Diagnostics.ERROR, self.failure) if self.failure else
+                          (Diagnostics.WARN, 'watchdog active') if self.watchdog_active else (Diagnostics.OK, 'ok'))
+        self.diagnostics.report(level, message, time=self.plant.time_ns / 1e9, saturated=self.gate.saturated,
+                                **{f'refused_{reason}': count for reason, count in self.gate.refused.items()})
+
+    def finish(self, failure: str | None = None) -> None:
+        """End the run, with an error (exit status 1) when ``failure`` says what went wrong."""
         self.done = True
         self.timer.cancel()
-        self.get_logger().info(f'run complete at t = {self.plant.time_ns / 1e9:g} s')
+        if failure is None:
+            self.get_logger().info(f'run complete at t = {self.plant.time_ns / 1e9:g} s')
+            return
+        self.failure, self.exit_status = failure, 1
+        self.get_logger().error(failure)
+        self.report_status()
 
 
 def main(args=None):

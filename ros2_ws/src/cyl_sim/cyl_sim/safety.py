@@ -1,0 +1,91 @@
+"""The plant's safety boundary, ROS-free: command admission, torque limits, state bounds.
+
+A command is admitted only if it answers the state the plant is waiting on, names joint1..3 (in any order), has
+three finite efforts and was not admitted before; everything else is refused and counted by reason. Admitted
+torques are clamped to the per-joint limits (counted as saturations). The state must stay inside the workspace box
+(radial q2 in [r_min, r_max], vertical q3 in [z_min, z_max]) and finite.
+"""
+from __future__ import annotations
+
+import math
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+
+from .model import JOINT_NAMES
+
+REFUSAL_REASONS = ('non_finite', 'wrong_length', 'unknown_joints', 'stale', 'future', 'duplicate')
+
+
+@dataclass(frozen=True)
+class SafetyLimits:
+    """Torque limits and the workspace box. The defaults are generous: tighten them for a real robot."""
+
+    torque_limit: tuple = (500.0, 500.0, 500.0)   #: |tau_i| bound [N m, N, N]
+    radial_range: tuple = (-1.0, 2.0)             #: [r_min, r_max] for q2 [m]
+    vertical_range: tuple = (-1.0, 2.0)           #: [z_min, z_max] for q3 [m]
+
+    def __post_init__(self):
+        if len(self.torque_limit) != 3 or not all(v > 0 and math.isfinite(v) for v in self.torque_limit):
+            raise ValueError(f'torque_limit must be 3 positive finite numbers, got {self.torque_limit!r}')
+        for name in ('radial_range', 'vertical_range'):
+            low, high = getattr(self, name)
+            if not low < high:
+                raise ValueError(f'{name} must be [low, high] with low < high, got {getattr(self, name)!r}')
+
+
+class StateOutOfBounds(RuntimeError):
+    """The plant left its workspace or its state became non-finite; the message says which and where."""
+
+
+class CommandGate:
+    """Admits, refuses (with a counted reason) and clamps torque commands."""
+
+    def __init__(self, limits: SafetyLimits):
+        self.limits = limits
+        self._limit = np.asarray(limits.torque_limit, dtype=float)
+        self.refused = Counter()
+        self.saturated = 0
+        self.last_admitted_stamp = None
+
+    def admit(self, expected_stamp: int, stamp: int, names, effort):
+        """The clamped torque if the command is admissible for ``expected_stamp`` [ns], else (None, reason)."""
+        reason = self._refusal(expected_stamp, stamp, list(names), effort)
+        if reason is not None:
+            self.refused[reason] += 1
+            return None, reason
+        order = [list(names).index(name) for name in JOINT_NAMES]
+        self.last_admitted_stamp = stamp
+        return self.clamp(np.asarray(effort, dtype=float)[order]), None
+
+    def clamp(self, torque: np.ndarray) -> np.ndarray:
+        """``torque`` limited to the per-joint bounds; a clamped command counts as a saturation."""
+        clamped = np.clip(torque, -self._limit, self._limit)
+        if not np.array_equal(clamped, torque):
+            self.saturated += 1
+        return clamped
+
+    def _refusal(self, expected_stamp, stamp, names, effort):
+        if sorted(names) != sorted(JOINT_NAMES):
+            return 'unknown_joints'
+        if len(effort) != len(JOINT_NAMES):
+            return 'wrong_length'
+        if not all(math.isfinite(v) for v in effort):
+            return 'non_finite'
+        if stamp == self.last_admitted_stamp:
+            return 'duplicate'
+        if stamp < expected_stamp:
+            return 'stale'
+        if stamp > expected_stamp:
+            return 'future'
+        return None
+
+    def check_state(self, time_s: float, q, dq) -> None:
+        """Raise StateOutOfBounds when the state is non-finite or outside the workspace box."""
+        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
+            raise StateOutOfBounds(f'non-finite plant state at t = {time_s:.6f} s: q = {list(q)}, dq = {list(dq)}')
+        for index, (label, (low, high)) in ((1, ('radial q2', self.limits.radial_range)),
+                                            (2, ('vertical q3', self.limits.vertical_range))):
+            if not low <= q[index] <= high:
+                raise StateOutOfBounds(f'{label} = {q[index]:.6g} m left [{low:g}, {high:g}] m at t = {time_s:.6f} s')
