@@ -6,11 +6,14 @@ Every controller constant is the parameter ``<controller>.<name>`` (e.g. ``robus
 with its description and range. Setting ``controller`` or a gain of the active controller at run time hands over
 to the new controller bumplessly (``cyl_control.switching``); an invalid value is refused with the reason.
 
-A state is answered once the desired for its stamp has arrived on /desired; a repeated state (the plant
-re-publishing) gets the same command again without recomputing.
+A state is answered with the desired for its stamp from /desired, or the latest earlier desired when it is at most
+``desired_tolerance`` s older; otherwise the state waits for its desired and a diagnostic says so. A repeated
+state (the plant re-publishing) gets the same command again without recomputing. A state that is not finite or
+does not name joint1..3 gets no command, only a diagnostic; no exception escapes a callback.
 """
 from __future__ import annotations
 
+import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter as RosParameter
@@ -19,7 +22,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import desired_points, joint_state_arrays, joint_state_msg
-from cyl_msgs_util.node_support import ConfigurationError, declare, declare_scenario, run_node
+from cyl_msgs_util.node_support import ConfigurationError, Diagnostics, declare, declare_scenario, guarded, run_node
 from cyl_sim.integrator import seconds
 
 from .controllers import CONTROLLERS, controller_class
@@ -39,6 +42,9 @@ class ControllerNode(Node):
                                        choices=tuple(CONTROLLERS))
         handover = declare(self, 'handover_time', 0.1,
                            'bumpless hand-over: decay time of the torque offset after a switch [s]', minimum=0.0)
+        self.desired_tolerance_ns = round(1e9 * declare(
+            self, 'desired_tolerance', 0.01, 'oldest desired still used for a state without its own [s]',
+            minimum=0.0, maximum=10.0))
         for name, cls in CONTROLLERS.items():
             for parameter, default in cls.defaults(self.scenario).items():
                 spec = next(p for p in cls.parameters if p.name == parameter)
@@ -52,8 +58,9 @@ class ControllerNode(Node):
         self.pending_state = None
         self.last_answer = None      # (stamp, command message)
         self.publisher = self.create_publisher(JointState, qos.JOINT_COMMANDS, qos.CONTROL_QOS)
-        self.create_subscription(JointState, qos.JOINT_STATES, self.on_state, qos.CONTROL_QOS)
-        self.create_subscription(JointTrajectory, qos.DESIRED, self.on_desired, qos.DESIRED_QOS)
+        self.diagnostics = Diagnostics(self)
+        self.create_subscription(JointState, qos.JOINT_STATES, guarded(self, self.on_state), qos.CONTROL_QOS)
+        self.create_subscription(JointTrajectory, qos.DESIRED, guarded(self, self.on_desired), qos.DESIRED_QOS)
         self.add_on_set_parameters_callback(self.on_set_parameters)
 
     def build(self, name: str, changes: dict):
@@ -88,20 +95,43 @@ class ControllerNode(Node):
             self.on_state(self.pending_state)
 
     def on_state(self, msg: JointState) -> None:
-        stamp, q, dq, _ = joint_state_arrays(msg)
+        try:
+            stamp, q, dq, _ = joint_state_arrays(msg)
+        except ValueError as error:
+            return self.warn(f'state refused: {error}')
+        if q.shape != (3,) or dq.shape != (3,) or not (np.isfinite(q).all() and np.isfinite(dq).all()):
+            return self.warn(f'state at t = {seconds(stamp):g} s refused: position and velocity must be 3 finite '
+                             f'numbers, got {q.tolist()}, {dq.tolist()}')
         if self.last_answer is not None and self.last_answer[0] == stamp:
             self.publisher.publish(self.last_answer[1])
             return
-        desired = self.desired.pop(stamp, None)
+        desired = self.desired_for(stamp)
         if desired is None:
             self.pending_state = msg
-            return
+            return self.warn(f'no desired within {self.desired_tolerance_ns / 1e9:g} s of t = {seconds(stamp):g} s; '
+                             'waiting for /desired')
         self.pending_state = None
-        for old in [s for s in self.desired if s < stamp]:
-            del self.desired[old]
         command = joint_state_msg(stamp, effort=self.switch.compute(seconds(stamp), q, dq, *desired))
         self.last_answer = (stamp, command)
         self.publisher.publish(command)
+
+    def desired_for(self, stamp: int):
+        """The desired at ``stamp``, or the latest earlier one within the tolerance; older points are dropped."""
+        earlier = [s for s in self.desired if s < stamp]
+        newest_earlier = max(earlier, default=None)
+        for old in earlier:
+            if old != newest_earlier:
+                del self.desired[old]
+        if stamp in self.desired:
+            return self.desired[stamp]
+        if newest_earlier is not None and stamp - newest_earlier <= self.desired_tolerance_ns:
+            return self.desired[newest_earlier]
+        return None
+
+    def warn(self, message: str) -> None:
+        """Log (throttled) and publish a WARN diagnostic: the state was not answered."""
+        self.get_logger().warning(message, throttle_duration_sec=1.0)
+        self.diagnostics.report(Diagnostics.WARN, message)
 
 
 def _main_for(controller: str, node_name: str | None = None):

@@ -7,8 +7,9 @@ Modes (parameter ``mode``):
 - ``lockstep``: the plant advances one period only when the command stamped t_k has arrived, so a run is
   deterministic and as fast as the graph allows. It re-publishes the state every ``resend_period`` s of wall time
   until answered, and gives up with an error (exit status 1) after ``lockstep_timeout`` s without an answer.
-- ``free_running``: the plant steps on a wall timer at ``real_time_factor``. It holds the last command when none
-  arrived in time; after ``command_timeout`` s of simulation time without a valid command the watchdog applies
+- ``free_running``: the plant steps on a wall timer at ``real_time_factor``. It applies the newest admitted command
+  (one answering a state at most ``command_timeout`` old) and holds it when none newer arrived in time; once the
+  newest admitted command answers a state older than ``command_timeout`` (simulation time) the watchdog applies
   ``safe_action`` (``zero`` torque or nominal ``gravity`` compensation) until valid commands return.
 
 The plant is the safety boundary (``cyl_sim.safety``): invalid, stale, future and duplicate commands are refused
@@ -78,8 +79,7 @@ class PlantNode(Node):
         self.gate = CommandGate(limits)
         self.plant = self.scenario.make_plant()
         self.applied_torque = np.zeros(3)
-        self.pending_torque = None       # free running: the admitted command answering the current state
-        self.last_command_tick = 0       # free running: tick of the last admitted command
+        self.pending_torque = None       # free running: the latest admitted command, not yet applied
         self.watchdog_active = False
         self.started = self.state_published = self.done = False
         self.exit_status = 0
@@ -116,7 +116,9 @@ class PlantNode(Node):
     def on_command(self, msg: JointState) -> None:
         if self.done:
             return
-        torque, reason = self.gate.admit(self.plant.time_ns, stamp_to_ns(msg.header.stamp), msg.name, msg.effort)
+        max_age = 0 if self.mode == 'lockstep' else round(self.command_timeout * 1e9)
+        torque, reason = self.gate.admit(self.plant.time_ns, stamp_to_ns(msg.header.stamp), msg.name, msg.effort,
+                                         max_age)
         if reason is not None:
             self.get_logger().warning(f'command refused ({reason}); refused so far: {dict(self.gate.refused)}',
                                       throttle_duration_sec=1.0)
@@ -125,7 +127,6 @@ class PlantNode(Node):
             self.advance(torque)
         else:
             self.pending_torque = torque
-            self.last_command_tick = self.plant.tick
 
     def advance(self, torque) -> None:
         """Apply ``torque`` over one period and publish the new state; the last tick's command ends the run."""
@@ -161,7 +162,7 @@ class PlantNode(Node):
         if self.pending_torque is not None:
             torque, self.pending_torque = self.pending_torque, None
             self.set_watchdog(False)
-        elif (self.plant.tick - self.last_command_tick) * self.scenario.period > self.command_timeout:
+        elif self.plant.time_ns - (self.gate.last_admitted_stamp or 0) > self.command_timeout * 1e9:
             self.set_watchdog(True)
             torque = gravity_vector(self.scenario.nominal) if self.safe_action == 'gravity' else np.zeros(3)
         else:
@@ -175,7 +176,7 @@ class PlantNode(Node):
         if active:
             self.get_logger().warning(f'no valid command for {self.command_timeout:g} s: applying {self.safe_action}')
             self.diagnostics.report(Diagnostics.WARN, f'watchdog: no valid command, {self.safe_action} torque',
-                                    time=self.plant.time_ns / 1e9)
+                                    time_ns=self.plant.time_ns, last_command_ns=self.gate.last_admitted_stamp)
         else:
             self.get_logger().info('valid commands again: watchdog released')
             self.diagnostics.report(Diagnostics.OK, 'commands resumed', time=self.plant.time_ns / 1e9)

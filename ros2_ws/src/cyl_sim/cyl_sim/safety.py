@@ -1,7 +1,8 @@
 """The plant's safety boundary, ROS-free: command admission, torque limits, state bounds.
 
-A command is admitted only if it answers the state the plant is waiting on, names joint1..3 (in any order), has
-three finite efforts and was not admitted before; everything else is refused and counted by reason. Admitted
+A command is admitted only if it answers the state the plant is waiting on (or, with a ``max_age``, a state at most
+that much older and newer than the last admitted command), names joint1..3 (in any order), has three finite
+efforts and was not admitted before; everything else is refused and counted by reason. Admitted
 torques are clamped to the per-joint limits (counted as saturations). The state must stay inside the workspace box
 (radial q2 in [r_min, r_max], vertical q3 in [z_min, z_max]) and finite.
 """
@@ -49,9 +50,10 @@ class CommandGate:
         self.saturated = 0
         self.last_admitted_stamp = None
 
-    def admit(self, expected_stamp: int, stamp: int, names, effort):
-        """The clamped torque if the command is admissible for ``expected_stamp`` [ns], else (None, reason)."""
-        reason = self._refusal(expected_stamp, stamp, list(names), effort)
+    def admit(self, expected_stamp: int, stamp: int, names, effort, max_age: int = 0):
+        """(clamped torque, None) if the command is admissible for the state at ``expected_stamp`` [ns], accepting
+        stamps down to ``max_age`` ns older; else (None, reason)."""
+        reason = self._refusal(expected_stamp, stamp, list(names), effort, max_age)
         if reason is not None:
             self.refused[reason] += 1
             return None, reason
@@ -66,7 +68,7 @@ class CommandGate:
             self.saturated += 1
         return clamped
 
-    def _refusal(self, expected_stamp, stamp, names, effort):
+    def _refusal(self, expected_stamp, stamp, names, effort, max_age):
         if sorted(names) != sorted(JOINT_NAMES):
             return 'unknown_joints'
         if len(effort) != len(JOINT_NAMES):
@@ -75,7 +77,8 @@ class CommandGate:
             return 'non_finite'
         if stamp == self.last_admitted_stamp:
             return 'duplicate'
-        if stamp < expected_stamp:
+        if stamp < expected_stamp - max_age or (self.last_admitted_stamp is not None
+                                                 and stamp < self.last_admitted_stamp):
             return 'stale'
         if stamp > expected_stamp:
             return 'future'

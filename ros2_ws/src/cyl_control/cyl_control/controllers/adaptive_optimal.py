@@ -22,7 +22,6 @@ unmodelled friction or disturbance they converge to the true parameters.
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import solve_continuous_are
 
 from cyl_sim.model import LumpedParameters, coriolis_matrix, inertia_matrix, regressor
 
@@ -31,6 +30,7 @@ from .base import Controller, Parameter
 
 def lqr_gain(A, B, Q, R):
     """(K, P) of the continuous-time LQR: P solves A'P + PA - P B R^-1 B' P + Q = 0, K = R^-1 B' P."""
+    from scipy.linalg import solve_continuous_are   # imported on first use: keeps node start-up short
     P = solve_continuous_are(A, B, Q, R)
     return np.linalg.solve(R, B.T @ P), P
 

@@ -1,0 +1,246 @@
+"""Fault injection: bad commands, limits, bounds, a silent controller, bad states — each with its exact effect."""
+import math
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
+from cyl_control.controller_node import ControllerNode
+from cyl_control.graph import isolated_context
+from cyl_msgs_util import qos
+from cyl_msgs_util.conversions import joint_state_msg, ns_to_time
+from cyl_sim.plant_node import PlantNode
+from cyl_sim.safety import REFUSAL_REASONS
+
+VENV_BIN = Path(sys.executable).parent
+NAMES = ['joint1', 'joint2', 'joint3']
+
+
+@pytest.fixture
+def context(ros_domain):
+    with isolated_context(ros_domain) as ctx:
+        yield ctx
+
+
+def plant_node(context, **parameters):
+    node = PlantNode(context=context, parameter_overrides=[Parameter('autostart', value=False)] +
+                     [Parameter(k, value=v) for k, v in parameters.items()])
+    node.start()
+    return node
+
+
+def command(stamp_ns, effort, names=NAMES):
+    msg = JointState(name=list(names), effort=[float(v) for v in effort])
+    msg.header.stamp = ns_to_time(stamp_ns)
+    return msg
+
+
+effort_values = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=64),
+                          st.floats(min_value=-50, max_value=50))
+commands = st.tuples(
+    st.sampled_from(['current', 'past', 'future', 'previous']),
+    st.one_of(st.permutations(NAMES), st.lists(st.sampled_from(NAMES + ['elbow', '']), max_size=4)),
+    st.lists(effort_values, min_size=0, max_size=5),
+)
+
+
+def test_fuzzed_commands_never_raise_nor_make_the_state_non_finite(context):
+    node = plant_node(context)
+
+    @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+    @given(st.lists(commands, min_size=1, max_size=40))
+    def fuzz(batch):
+        for when, names, effort in batch:
+            now, period = node.plant.time_ns, node.scenario.period_ns
+            stamp = {'current': now, 'past': now - 3 * period, 'future': now + period,
+                     'previous': now - period}[when]
+            before = node.plant.tick
+            node.on_command(command(stamp, effort, names))
+            assert np.isfinite(node.plant.q).all() and np.isfinite(node.plant.dq).all()
+            valid = (when == 'current' and sorted(names) == NAMES and len(effort) == 3
+                     and all(math.isfinite(v) for v in effort))
+            assert node.plant.tick == before + (1 if valid and not node.done else 0)
+            if node.done:
+                return
+    fuzz()
+    assert set(node.gate.refused) <= set(REFUSAL_REASONS)
+    assert sum(node.gate.refused.values()) > 0
+    node.destroy_node()
+
+
+def test_each_refusal_reason_is_counted_and_reordered_names_are_mapped(context):
+    node = plant_node(context)
+    period = node.scenario.period_ns
+    cases = [(command(0, [1, 2, float('nan')]), 'non_finite'), (command(0, [1, 2]), 'wrong_length'),
+             (command(0, [1, 2, 3], ['joint1', 'joint2', 'elbow']), 'unknown_joints'),
+             (command(period, [0, 0, 0]), 'future')]
+    for msg, reason in cases:
+        node.on_command(msg)
+        assert node.gate.refused[reason] == 1 and node.plant.tick == 0, reason
+    node.on_command(command(0, [3.0, 2.0, 1.0], ['joint3', 'joint2', 'joint1']))
+    assert node.plant.tick == 1 and node.applied_torque.tolist() == [1.0, 2.0, 3.0]
+    node.on_command(command(0, [3.0, 2.0, 1.0]))
+    node.on_command(command(-period, [3.0, 2.0, 1.0]))
+    assert node.gate.refused['duplicate'] == 1 and node.gate.refused['stale'] == 1 and node.plant.tick == 1
+    node.destroy_node()
+
+
+def test_torque_is_clamped_and_saturation_counted(context):
+    node = plant_node(context, torque_limit=[5.0, 5.0, 5.0])
+    node.on_command(command(0, [100.0, -100.0, 1.0]))
+    assert node.applied_torque.tolist() == [5.0, -5.0, 1.0] and node.gate.saturated == 1
+    node.destroy_node()
+
+
+def test_leaving_the_workspace_ends_the_run_with_the_last_state(context):
+    node = plant_node(context, radial_range=[0.29, 0.31])
+    published = []
+    node.state_publisher.publish = published.append
+    while not node.done and node.plant.tick < 5000:
+        node.on_command(command(node.plant.time_ns, [0.0, 200.0, 11.77]))
+    assert node.done and node.exit_status == 1 and 'radial q2' in node.failure and 'left [0.29, 0.31]' in node.failure
+    assert published[-1].header.stamp.sec * 10 ** 9 + published[-1].header.stamp.nanosec == node.plant.time_ns
+    assert published[-1].position[1] > 0.31
+    tick = node.plant.tick
+    node.on_command(command(node.plant.time_ns, [0.0, 0.0, 0.0]))
+    assert node.plant.tick == tick                      # nothing is integrated after the stop
+    node.destroy_node()
+
+
+def test_a_controller_that_never_answers_stops_the_lockstep_plant_with_status_1(ros_domain):
+    started = time.monotonic()
+    result = subprocess.run([str(VENV_BIN / 'ros2'), 'run', 'cyl_sim', 'plant', '--ros-args', '-p',
+                             'lockstep_timeout:=1.0', '-p', 'wait_for_subscribers:=0'],
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 1
+    assert 'no command answered the state at t = 0 s within 1 s' in result.stderr + result.stdout
+    assert time.monotonic() - started < 30
+
+
+class Spy:
+    def __init__(self):
+        self.messages = []
+
+    def publish(self, msg):
+        self.messages.append(msg)
+
+
+def test_controller_refuses_bad_states_and_missing_desired_with_a_diagnostic(context):
+    node = ControllerNode('robust', context=context)
+    node.publisher, node.diagnostics.publisher = Spy(), Spy()
+    node.on_state(joint_state_msg(0, [0.1, float('nan'), 0.2], [0, 0, 0]))
+    bad_names = joint_state_msg(0, [0.1, 0.3, 0.2], [0, 0, 0])
+    bad_names.name = ['a', 'b', 'c']
+    node.on_state(bad_names)
+    node.on_state(joint_state_msg(0, [0.1, 0.3, 0.2], [0, 0, 0]))     # no desired received yet
+    assert node.publisher.messages == []
+    texts = [array.status[0].message for array in node.diagnostics.publisher.messages]
+    assert len(texts) == 3 and 'must be 3 finite numbers' in texts[0] and 'joint names' in texts[1]
+    assert 'no desired within 0.01 s of t = 0 s' in texts[2]
+    assert all(array.status[0].level == b'\x01' for array in node.diagnostics.publisher.messages)
+    node.destroy_node()
+
+
+def test_controller_uses_a_recent_desired_but_not_an_old_one(context):
+    from cyl_msgs_util.conversions import desired_window_msg
+    node = ControllerNode('pid', context=context)
+    node.publisher, node.diagnostics.publisher = Spy(), Spy()
+    sample = node.scenario.trajectory.sample
+    node.on_desired(desired_window_msg(0, 1_000_000, [sample(0.0)]))
+    node.on_state(joint_state_msg(5_000_000, [0.1, 0.3, 0.2], [0, 0, 0]))    # 5 ms after the desired: used
+    node.on_state(joint_state_msg(50_000_000, [0.1, 0.3, 0.2], [0, 0, 0]))   # 50 ms: too old
+    assert len(node.publisher.messages) == 1 and len(node.diagnostics.publisher.messages) == 1
+    node.destroy_node()
+
+
+def ros2_run(package, executable, *arguments):
+    return subprocess.Popen([str(VENV_BIN / 'ros2'), 'run', package, executable, *arguments],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def stamp_ns(msg):
+    return msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
+
+
+def test_watchdog_acts_within_its_timeout_when_the_controller_is_killed_and_tracking_resumes(tmp_path, ros_domain):
+    params = tmp_path / 'params.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    duration: 8.0\n')
+    args = ['--ros-args', '--params-file', str(params)]
+    processes = [ros2_run('cyl_sim', 'trajectory', *args), ros2_run('cyl_control', 'robust_controller', *args)]
+    states, commands, diagnostics = [], [], []
+    try:
+        with isolated_context(ros_domain) as context:
+            node = rclpy.create_node('observer', context=context)
+            command_subscription = node.create_subscription(JointState, qos.JOINT_COMMANDS, commands.append,
+                                                            qos.CONTROL_QOS)
+            node.create_subscription(JointState, qos.JOINT_STATES, states.append, qos.CONTROL_QOS)
+            node.create_subscription(DiagnosticArray, qos.DIAGNOSTICS, diagnostics.append, 100)
+            executor = rclpy.executors.SingleThreadedExecutor(context=context)
+            executor.add_node(node)
+
+            def spin_until(condition, timeout=30.0):
+                deadline = time.monotonic() + timeout
+                while not condition():
+                    assert time.monotonic() < deadline, 'timed out'
+                    executor.spin_once(timeout_sec=0.01)
+
+            spin_until(lambda: command_subscription.get_publisher_count() > 0)
+            # wide workspace box: the run must survive the outage under zero torque
+            plant = subprocess.Popen(
+                [str(VENV_BIN / 'ros2'), 'run', 'cyl_sim', 'plant', *args, '-p', 'mode:=free_running',
+                 '-p', 'wait_for_subscribers:=2', '-p', 'command_timeout:=0.05',
+                 '-p', 'radial_range:=[-50.0, 50.0]', '-p', 'vertical_range:=[-50.0, 50.0]'],
+                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            processes.append(plant)
+            spin_until(lambda: states and stamp_ns(states[-1]) >= 1_500_000_000)
+            processes[1].send_signal(signal.SIGKILL)
+            processes[1].wait()
+            killed_ns = stamp_ns(states[-1])
+
+            def watchdog_reports():
+                return [dict((v.key, v.value) for v in status.values) for array in diagnostics
+                        for status in array.status if status.message == 'watchdog: no valid command, zero torque'
+                        and int(dict((v.key, v.value) for v in status.values)['time_ns']) > killed_ns]
+            spin_until(watchdog_reports)
+            processes[1] = ros2_run('cyl_control', 'robust_controller', *args)
+            spin_until(lambda: plant.poll() is not None, timeout=60)
+            for _ in range(50):
+                executor.spin_once(timeout_sec=0.01)
+            node.destroy_node()
+        assert plant.returncode == 0, plant.stdout.read()
+    finally:
+        for process in processes:
+            if process.poll() is None:
+                process.send_signal(signal.SIGINT)
+                process.wait(timeout=10)
+    watchdog = watchdog_reports()[0]
+    acted, last_command = int(watchdog['time_ns']), int(watchdog['last_command_ns'])
+    assert last_command == max(stamp_ns(c) for c in commands if stamp_ns(c) <= acted)
+    # the safe torque starts at the first tick past command_timeout (50 ms) after the newest admitted command
+    assert 50_000_000 < acted - last_command <= 51_000_000
+    zero_states = [stamp_ns(s) for s in states if stamp_ns(s) > last_command and not any(s.effort)]
+    assert zero_states[0] == acted + 1_000_000        # the state after that tick shows the zero torque applied
+    messages = [status.message for array in diagnostics for status in array.status]
+    assert any('commands resumed' in m for m in messages)
+    resumed = sorted(stamp_ns(c) for c in commands if stamp_ns(c) > acted)   # the restarted controller's
+    by_stamp = {stamp_ns(s): s for s in states}
+    final = by_stamp[max(by_stamp)]
+    t = stamp_ns(final) / 1e9
+    q_d = np.array([0.5 * np.sin(t), 0.4 + 0.1 * np.sin(t), 0.3 + 0.1 * np.sin(t)])
+    outage_error = max(np.linalg.norm(q_d_at(stamp_ns(s) / 1e9) - np.array(s.position)) for s in states
+                       if 1.6e9 < stamp_ns(s) < resumed[0])
+    assert np.linalg.norm(q_d - np.array(final.position)) < 0.05 < outage_error
+
+
+def q_d_at(t):
+    return np.array([0.5 * np.sin(t), 0.4 + 0.1 * np.sin(t), 0.3 + 0.1 * np.sin(t)])
