@@ -13,12 +13,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from cyl_sim.model import JOINT_NAMES
 
-NS_PER_S = 1_000_000_000
-
-
-def stamp_to_ns(stamp) -> int:
-    """builtin_interfaces Time or Duration to integer nanoseconds."""
-    return stamp.sec * NS_PER_S + stamp.nanosec
+from .interface import NS_PER_S, joint_order, stamp_to_ns  # noqa: F401  (stamp_to_ns is re-exported)
 
 
 def ns_to_time(ns: int) -> Time:
@@ -42,16 +37,6 @@ def joint_state_msg(ns: int, position=(), velocity=(), effort=()) -> JointState:
     msg.velocity = [float(v) for v in velocity]
     msg.effort = [float(v) for v in effort]
     return msg
-
-
-def joint_order(names) -> list | None:
-    """Indices that put a message's fields in joint1..3 order; None unless ``names`` is a permutation of them."""
-    names = list(names)
-    if names == list(JOINT_NAMES):
-        return [0, 1, 2]
-    if sorted(names) != sorted(JOINT_NAMES):
-        return None
-    return [names.index(name) for name in JOINT_NAMES]
 
 
 def joint_state_arrays(msg: JointState):

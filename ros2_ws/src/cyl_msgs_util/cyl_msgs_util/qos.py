@@ -1,11 +1,7 @@
-"""QoS profiles and topic names of the workbench graph."""
+"""QoS profiles of the workbench graph (topic names, from ``interface``, are re-exported here)."""
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-JOINT_STATES = '/joint_states'
-JOINT_COMMANDS = '/joint_commands'
-DESIRED = '/desired'
-CLOCK = '/clock'
-DIAGNOSTICS = '/diagnostics'
+from .interface import CLOCK, DESIRED, DIAGNOSTICS, JOINT_COMMANDS, JOINT_STATES  # noqa: F401
 
 #: state and command: every message matters (lockstep waits for each), so reliable with room for bursts
 CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import JOINT_NAMES
+from .model import JOINT_NAMES, joint_order
 
 REFUSAL_REASONS = ('non_finite', 'wrong_length', 'unknown_joints', 'stale', 'future', 'duplicate')
 
@@ -57,9 +57,8 @@ class CommandGate:
         if reason is not None:
             self.refused[reason] += 1
             return None, reason
-        order = [list(names).index(name) for name in JOINT_NAMES]
         self.last_admitted_stamp = stamp
-        return self.clamp(np.asarray(effort, dtype=float)[order]), None
+        return self.clamp(np.asarray(effort, dtype=float)[joint_order(names)]), None
 
     def clamp(self, torque: np.ndarray) -> np.ndarray:
         """``torque`` limited to the per-joint bounds; a clamped command counts as a saturation."""
@@ -69,7 +68,7 @@ class CommandGate:
         return clamped
 
     def _refusal(self, expected_stamp, stamp, names, effort, max_age):
-        if sorted(names) != sorted(JOINT_NAMES):
+        if joint_order(names) is None:
             return 'unknown_joints'
         if len(effort) != len(JOINT_NAMES):
             return 'wrong_length'

@@ -1,0 +1,176 @@
+"""Recorded runs back to RunRecords and metrics, without ROS: reads the recorder's MCAP bags.
+
+A bag holds /joint_states (sensor_msgs/JointState: header.stamp = t_k, position q, velocity dq, effort = the torque
+applied over the period that ended at t_k), /joint_commands (JointState: header.stamp = the stamp of the state it
+answers, effort = tau_k) and /desired (trajectory_msgs/JointTrajectory windows: each point at header.stamp +
+time_from_start carries q_d, dq_d, ddq_d). The messages are joined by stamp in integer nanoseconds: a tick is a state
+stamp that has both a command and a desired.
+
+Messages are deserialised by rosbags' CDR code with its built-in Jazzy type store, so neither rclpy nor the ROS
+message packages are needed. It was the fastest of the three on a 10 s, 1 kHz bag (10k states, 10k commands, 51
+windows of 200 points): rosbags 0.28 s, rclpy.serialization 0.35 s, mcap_ros2 0.38 s.
+"""
+from __future__ import annotations
+
+import functools
+import warnings
+from pathlib import Path
+
+import numpy as np
+from rosbags.typesys import Stores, get_typestore
+
+from cyl_msgs_util import interface
+from cyl_msgs_util.bag_reader import read_bag
+from cyl_sim.integrator import seconds
+from cyl_sim.model import JOINT_NAMES
+
+from .engine import RunRecord
+
+TOPIC_TYPES = {topic: interface.TOPIC_TYPES[topic]
+               for topic in (interface.JOINT_STATES, interface.JOINT_COMMANDS, interface.DESIRED)}
+
+
+class _CdrDecoder:
+    """CDR bytes to rosbags message objects of the recorded types.
+
+    Calls the type's deserialiser directly rather than Typestore.deserialize_cdr: rmw_fastrtps (behind
+    rclpy.serialization.serialize_message) pads its output beyond the message, which deserialize_cdr rejects.
+    Building the type store and the types' deserialisers takes ~0.1 s, so one instance serves every bag.
+    """
+
+    def __init__(self):
+        self.typestore = get_typestore(Stores.ROS2_JAZZY)
+        self.msgdefs = {name: self.typestore.get_msgdef(name) for name in set(TOPIC_TYPES.values())}
+
+    def __call__(self, raw: bytes, type_name: str):
+        msgdef = self.msgdefs[type_name]
+        # Encapsulation header: 00 01 little-endian CDR, 00 00 big-endian.
+        deserialize = msgdef.deserialize_cdr_le if raw[1] else msgdef.deserialize_cdr_be
+        return deserialize(memoryview(raw)[4:], 0, msgdef.cls, self.typestore)[0]
+
+
+@functools.lru_cache(maxsize=1)
+def _decoder() -> _CdrDecoder:
+    return _CdrDecoder()
+
+
+@functools.lru_cache(maxsize=None)
+def _joint_order(names: tuple) -> list:
+    """``interface.joint_order``, cached per name tuple; ValueError unless ``names`` is a permutation of joint1..3."""
+    order = interface.joint_order(names)
+    if order is None:
+        raise ValueError(f'joint names must be a permutation of {list(JOINT_NAMES)}, got {list(names)}')
+    return order
+
+
+def _ordered(values: np.ndarray, order: list | None) -> np.ndarray:
+    """A per-joint field in joint1..3 order; an empty field (a command's position, say) stays empty."""
+    return values if len(values) == 0 else values[order]
+
+
+def _check_types(message) -> None:
+    expected = TOPIC_TYPES[message.topic]
+    if message.type_name != expected:
+        raise ValueError(f'{message.topic} must be {expected}, got {message.type_name!r}')
+
+
+def _read_topics(path) -> dict:
+    """{topic: [deserialised messages]} of the bag's three topics; a TruncatedBagWarning passes through."""
+    decode = _decoder()
+    messages = {topic: [] for topic in TOPIC_TYPES}
+    for message in read_bag(path, topics=TOPIC_TYPES):
+        _check_types(message)
+        messages[message.topic].append(decode(message.raw, message.type_name))
+    return messages
+
+
+def _joint_states(messages) -> dict:
+    """{stamp [ns]: (position, velocity, effort)} in joint1..3 order; a repeated stamp keeps its last message."""
+    by_stamp = {}
+    for msg in messages:
+        order = _joint_order(tuple(msg.name))
+        by_stamp[interface.stamp_to_ns(msg.header.stamp)] = (
+            _ordered(msg.position, order), _ordered(msg.velocity, order), _ordered(msg.effort, order))
+    return by_stamp
+
+
+def _desired(messages) -> dict:
+    """{stamp [ns]: (q_d, dq_d, ddq_d)} of every point of every /desired window."""
+    by_stamp = {}
+    for msg in messages:
+        order = _joint_order(tuple(msg.joint_names))
+        start = interface.stamp_to_ns(msg.header.stamp)
+        for point in msg.points:
+            by_stamp[start + interface.stamp_to_ns(point.time_from_start)] = (
+                _ordered(point.positions, order), _ordered(point.velocities, order),
+                _ordered(point.accelerations, order))
+    return by_stamp
+
+
+def _regular_steps(ticks: np.ndarray) -> np.ndarray:
+    """For each pair of consecutive ticks [ns], whether they are one control period apart (the smallest spacing)."""
+    steps = np.diff(ticks)
+    return steps == steps.min() if steps.size else np.zeros(0, dtype=bool)
+
+
+def _warn_gaps(path, ticks: np.ndarray, regular: np.ndarray) -> None:
+    """Warn when the joined ticks [ns] skip stamps."""
+    if regular.all():
+        return
+    steps = np.diff(ticks)
+    missing = int(np.sum(steps[~regular] // steps.min() - 1))
+    first_gap = int(ticks[np.flatnonzero(~regular)[0]])
+    warnings.warn(f'{path}: {missing} ticks missing between t = {seconds(int(ticks[0])):g} s and '
+                  f'{seconds(int(ticks[-1])):g} s (first gap after t = {seconds(first_gap):g} s); '
+                  f'analysing the {ticks.size} complete ticks')
+
+
+def _warn_unapplied(path, ticks: np.ndarray, regular: np.ndarray, commanded: np.ndarray,
+                    applied: np.ndarray) -> None:
+    """Warn when a state's effort (the torque applied over the period before it) differs from the previous tick's
+    command, as when a free-running plant held a late command."""
+    if applied.shape != commanded.shape:
+        return  # states without effort: nothing to compare
+    differs = regular & np.any(commanded[:-1] != applied[1:], axis=1)
+    if differs.any():
+        first = int(ticks[1:][differs][0])
+        warnings.warn(f'{path}: in {int(differs.sum())} of {int(regular.sum())} periods the plant applied a '
+                      f'torque other than the command (first at t = {seconds(first):g} s); '
+                      f'the record holds the commands')
+
+
+def record_from_bag(path) -> RunRecord:
+    """The RunRecord of a recorded run: a bag directory or ``.mcap`` file of our recorder.
+
+    Times are the tick stamps in s; q [rad, m, m], torques [N m, N, N]. Warns when ticks are missing between the
+    first and the last complete tick; a truncated bag (TruncatedBagWarning) is analysed up to its last complete
+    chunk. ValueError when no tick has a state, a command and a desired.
+    """
+    messages = _read_topics(path)
+    states = _joint_states(messages[interface.JOINT_STATES])
+    commands = _joint_states(messages[interface.JOINT_COMMANDS])
+    desired = _desired(messages[interface.DESIRED])
+    tick_stamps = sorted(states.keys() & commands.keys() & desired.keys())
+    if not tick_stamps:
+        raise ValueError(f'{path}: no tick has a state, a command and a desired '
+                         f'({len(states)} states, {len(commands)} commands, {len(desired)} desired points)')
+    ticks = np.array(tick_stamps, dtype=np.int64)
+    regular = _regular_steps(ticks)
+    _warn_gaps(path, ticks, regular)
+    q, dq, applied = (np.array(field) for field in zip(*(states[tick] for tick in tick_stamps)))
+    q_d, dq_d, ddq_d = (np.array(field) for field in zip(*(desired[tick] for tick in tick_stamps)))
+    tau = np.array([commands[tick][2] for tick in tick_stamps])
+    _warn_unapplied(path, ticks, regular, tau, applied)
+    time = np.array([seconds(tick) for tick in tick_stamps])
+    return RunRecord(time=time, q=q, dq=dq, q_d=q_d, dq_d=dq_d, ddq_d=ddq_d, tau=tau)
+
+
+def run_name(path) -> str:
+    """A bag's run name: its directory's name, or a lone ``.mcap`` file's stem."""
+    path = Path(path)
+    return path.name if path.is_dir() else path.stem
+
+
+def analyze_bags(paths) -> list[dict]:
+    """One metrics row per bag: ``{'name': run_name, 'bag': path} | record.metrics()``."""
+    return [{'name': run_name(path), 'bag': str(path)} | record_from_bag(path).metrics() for path in paths]
