@@ -16,7 +16,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>python3-rosbags-pip</exec_depend>
+  <!-- also rosbags, mcap and mcap-ros2-support from PyPI (requirements.txt): no rosdep keys -->
 
   <test_depend>python3-pytest</test_depend>
 
