@@ -153,8 +153,14 @@ class Graph:
             node.destroy_node()
 
     def start(self, timeout: float = 30.0) -> None:
-        """Wait until every node has discovered its peers, then let the plant publish its first state."""
-        wait_for_discovery(self.executor, self.nodes, time.monotonic() + timeout)
+        """Wait until every node has discovered its peers and the controller holds the first desired, then let
+        the plant publish its first state."""
+        deadline = time.monotonic() + timeout
+        wait_for_discovery(self.executor, self.nodes, deadline)
+        while 0 not in self.controller.desired:
+            if time.monotonic() > deadline:
+                raise TimeoutError('the controller received no /desired for t = 0')
+            self.executor.spin_once(timeout_sec=0.01)
         self.plant.start()
 
     def spin_until(self, condition, timeout: float = 600.0, progress=None) -> None:

@@ -100,6 +100,7 @@ class PlantNode(Node):
     def start(self) -> None:
         """Begin the run (with ``autostart`` false): publish the initial state now."""
         self.started = True
+        self.last_progress = time.monotonic()
         self.publish_state()
 
     def publish_state(self) -> None:
@@ -145,14 +146,16 @@ class PlantNode(Node):
         self.publish_state()
 
     def lockstep_tick(self) -> None:
-        """Resend the unanswered state; stop with an error when no answer came for ``lockstep_timeout``."""
-        if self.started and time.monotonic() - self.last_progress > self.lockstep_timeout:
-            self.finish(failure=f'no command answered the state at t = {self.plant.time_ns / 1e9:g} s within '
-                                f'{self.lockstep_timeout:g} s (lockstep_timeout)')
-            return
+        """Resend a state unanswered for ``resend_period``; stop with an error after ``lockstep_timeout``."""
+        waited = time.monotonic() - self.last_progress
         if not self.started:
             self.last_progress = time.monotonic()
-        self.publish_state()
+            self.publish_state()
+        elif waited > self.lockstep_timeout:
+            self.finish(failure=f'no command answered the state at t = {self.plant.time_ns / 1e9:g} s within '
+                                f'{self.lockstep_timeout:g} s (lockstep_timeout)')
+        elif waited >= self.resend_period:
+            self.publish_state()
 
     def free_running_tick(self) -> None:
         """Wall-timer step: the command that answered the current state, else the last one held, else the watchdog."""
