@@ -25,7 +25,7 @@ test: setup
 	$(PY) -m pytest tests -q
 
 demo: setup
-	$(VENV)/bin/cyl paper --offline --out out/paper
+	$(VENV)/bin/cyl paper --out out/paper
 
 bench: setup
 	$(PY) bench/run.py

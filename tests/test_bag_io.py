@@ -7,6 +7,7 @@ import re
 import signal
 import subprocess
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -408,3 +409,22 @@ def test_writer_rejects_misuse(tmp_path):
     with pytest.raises(ValueError, match='closed'):
         writer.write('/clock', b'\x00\x01\x00\x00', 0)
     assert bag_info(tmp_path / 'bag')['message_count'] == 0
+
+
+def test_truncation_anywhere_recovers_a_prefix(tmp_path):
+    """A bag cut at any byte (inside a record header too, as a full disk may leave it) reads back a prefix."""
+    from cyl_msgs_util.bag_reader import read_bag
+    bag = tmp_path / 'bag'
+    with BagWriter(bag, compression='lz4', chunk_size=2048) as writer:
+        writer.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
+        for i in range(400):
+            writer.write('/clock', serialize_message(Clock(clock=Time(sec=0, nanosec=i * 1000))), i * 1000)
+    data = next(bag.glob('*.mcap')).read_bytes()
+    originals = [m.raw for m in read_bag(bag)]
+    cut_file = tmp_path / 'cut.mcap'
+    for cut in range(64, len(data) - 8, 97):
+        cut_file.write_bytes(data[:cut])
+        with warnings.catch_warnings():
+            warnings.simplefilter('ignore')
+            recovered = [m.raw for m in read_bag(cut_file)]
+        assert recovered == originals[:len(recovered)], cut

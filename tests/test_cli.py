@@ -58,3 +58,25 @@ def test_core_imports_no_rclpy():
             'cyl_control.controllers, cyl_control.engine, cyl_control.metrics, cyl_control.experiments, '
             'cyl_control.cli; assert "rclpy" not in sys.modules, "rclpy imported"')
     assert subprocess.run([sys.executable, '-c', code]).returncode == 0
+
+
+def test_run_through_the_graph_equals_offline(tmp_path, ros_domain, capfd):
+    # capfd: rclpy's EventsExecutor needs a real stderr file descriptor
+    argv = ['run', '--controller', 'fopid', '--duration', '0.3']
+    assert main(argv + ['--out', str(tmp_path / 'graph')]) == 0
+    assert main(argv + ['--offline', '--out', str(tmp_path / 'offline')]) == 0
+    graph, offline = (json.loads((tmp_path / kind / 'metrics.json').read_text())['runs'][0]
+                      for kind in ('graph', 'offline'))
+    assert graph == offline
+
+
+@pytest.mark.parametrize('text, message', [
+    ('true_mass_scale: heavy\n', "scenario key 'true_mass_scale' must be a number, got 'heavy'"),
+    ('nominal: {m4: 1.0}\n', "unknown scenario key 'nominal.m4'; allowed: J13, g, m2, m3"),
+])
+def test_bad_scenario_file_through_the_executable(tmp_path, text, message):
+    path = tmp_path / 'bad.yaml'
+    path.write_text(text)
+    result = subprocess.run([sys.executable, '-m', 'cyl_control.cli', 'run', '--offline', '--controller', 'pid',
+                             '--scenario', str(path)], capture_output=True, text=True)
+    assert result.returncode == 2 and result.stderr.strip() == f'cyl: error: {message}'

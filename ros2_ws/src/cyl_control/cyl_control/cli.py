@@ -1,7 +1,10 @@
 """``cyl``: run, compare and analyse controllers of the cylindrical manipulator.
 
-    cyl run --offline --controller robust --mode sign --scenario paper --out out/run
-    cyl paper --offline --out out/paper
+    cyl run --controller robust --mode sign --scenario paper --out out/run    (through the ROS 2 graph)
+    cyl run --offline --controller pid                                        (ROS-free engine)
+    cyl paper --out out/paper          (the paper's series, recorded: bags, figures, metrics.json, report.md)
+    cyl analyze out/paper/bags/* --out out/analysis
+    cyl replay out/paper/bags/robust --rate 2
 
 Every subcommand has --help. Bad input (unknown controller, scenario key, parameter value) prints one line and
 exits with status 2.
@@ -52,9 +55,48 @@ def build_parser() -> argparse.ArgumentParser:
                      help='override a controller parameter, e.g. --param k=2 (repeatable)')
     _add_common(run)
 
-    paper = commands.add_parser('paper', help="the paper's whole series of runs and its comparison table",
-                                description="Run the paper's series (Figs. 1-10) and print the comparison table.")
+    paper = commands.add_parser(
+        'paper', help="the paper's whole series of runs: bags, figures, metrics.json, report.md",
+        description="Run the paper's series (Figs. 1-10) through the ROS 2 graph with the recorder, one bag per "
+                    'run in DIR/bags, and write DIR/metrics.json, DIR/fig01..fig10_*.png and DIR/report.md from '
+                    'the bags; --offline uses the engine (no bags). Prints the comparison table.')
     _add_common(paper)
+    paper.set_defaults(out=Path('out/paper'))
+
+    analyze = commands.add_parser('analyze', help='metrics and plots of recorded bags (no ROS needed)',
+                                  description='Read bags, join state, desired and command by stamp, and write '
+                                              'DIR/metrics.json and per-bag PNG plots.')
+    analyze.add_argument('bags', nargs='+', type=Path, metavar='BAG', help='bag directory or .mcap file')
+    analyze.add_argument('--out', type=Path, metavar='DIR', default=Path('out/analysis'),
+                         help='output directory (default: out/analysis)')
+
+    replay = commands.add_parser('replay', help='republish a bag with its original timing (and /clock)',
+                                 description='Republish a recorded bag on the ROS 2 graph with its original timing; '
+                                             'its /clock drives nodes that use simulation time.')
+    replay.add_argument('bag', type=Path, metavar='BAG', help='bag directory or .mcap file')
+    replay.add_argument('--rate', type=float, default=1.0, help='speed factor (default: 1)')
+    replay.add_argument('--topics', nargs='+', metavar='TOPIC', help='topics to replay (default: all)')
+    sweep = commands.add_parser(
+        'sweep', help='many robust-controller runs integrated together (batch engine); one metrics table',
+        description='Run the robust controller on every combination of mode, k, c and true mass scale at once '
+                    '(cyl_control.batch: vectorised over the instances, each equal to its offline run) and print '
+                    'one metrics table; --out DIR writes DIR/sweep.json = {"scenario": ..., "rows": [{mode, k, c, '
+                    'mass_scale, ..., metrics}]}. Mass scales come from --mass-scale, or --samples N random ones '
+                    'uniform in --mass-range (seeded by --seed), or else the scenario\'s true_mass_scale.')
+    sweep.add_argument('--scenario', default='paper', metavar='paper|nominal|FILE.yaml',
+                       help='scenario name or YAML file merged over paper (default: paper)')
+    sweep.add_argument('--mode', nargs='+', choices=MODES, default=['linear'], metavar='M',
+                       help=f"switching mode(s): {', '.join(MODES)} (default: linear)")
+    sweep.add_argument('--k', nargs='+', type=float, metavar='K', help='robust gain(s) k (default: 1)')
+    sweep.add_argument('--c', nargs='+', type=float, metavar='C', help='sliding surface slope(s) c (default: 15)')
+    sweep.add_argument('--mass-scale', nargs='+', type=float, metavar='S',
+                       help='true mass scale(s): J13, m2, m3 = S x nominal')
+    sweep.add_argument('--samples', type=int, metavar='N', help='N random mass scales instead of --mass-scale')
+    sweep.add_argument('--seed', type=int, default=0, metavar='SEED', help='seed of --samples (default: 0)')
+    sweep.add_argument('--mass-range', nargs=2, type=float, default=[0.8, 1.2], metavar=('LOW', 'HIGH'),
+                       help='range of the --samples mass scales (default: 0.8 1.2)')
+    sweep.add_argument('--duration', type=float, metavar='S', help='override the scenario duration [s]')
+    sweep.add_argument('--out', type=Path, metavar='DIR', help='write DIR/sweep.json')
     return parser
 
 
@@ -75,27 +117,109 @@ def _run_rows(specs, args) -> list:
     return rows
 
 
-def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        if args.command == 'run':
-            overrides = dict(args.param)
-            if args.mode is not None:
-                if args.controller != 'robust':
-                    raise ValueError('--mode applies to the robust controller only')
-                overrides['mode'] = args.mode
-            specs = [RunSpec(args.controller, args.controller, args.scenario, overrides)]
-        else:
-            specs = list(PAPER_SERIES)
-        scenario_config = specs[0].build(_scenario_overrides(args))[0].config
-        rows = _run_rows(specs, args)
-    except (ScenarioError, ValueError) as error:
-        print(f'cyl: error: {error}', file=sys.stderr)
-        return EXIT_USAGE
+def _run(args) -> int:
+    overrides = dict(args.param)
+    if args.mode is not None:
+        if args.controller != 'robust':
+            raise ValueError('--mode applies to the robust controller only')
+        overrides['mode'] = args.mode
+    specs = [RunSpec(args.controller, args.controller, args.scenario, overrides)]
+    scenario_config = specs[0].build(_scenario_overrides(args))[0].config
+    rows = _run_rows(specs, args)
     print(format_table(rows))
     if args.out is not None:
         print(f'wrote {write_metrics(args.out, scenario_config, rows)}')
     return 0
+
+
+def _paper(args) -> int:
+    from .pipeline import paper
+    specs = list(PAPER_SERIES)
+    specs[0].build(_scenario_overrides(args))       # a bad --duration fails here, before any run
+    rows = paper(args.out, _scenario_overrides(args), specs, offline=args.offline)
+    print(format_table(rows))
+    print(f'wrote {args.out}/metrics.json, report.md and {len(list(args.out.glob("fig*.png")))} figures')
+    return 0
+
+
+def _analyze(args) -> int:
+    from .analysis import record_from_bag, run_name
+    from .report import run_figures
+    rows = []
+    for bag in args.bags:
+        if not bag.exists():
+            raise ValueError(f'no bag at {bag}')
+        record = record_from_bag(bag)
+        rows.append(dict.fromkeys(('controller', 'mode', 'k', 'c', 'scenario', 'uncertain'))
+                    | {'name': run_name(bag), 'bag': str(bag)} | record.metrics())
+        run_figures(record, args.out, run_name(bag))
+    print(format_table(rows))
+    print(f'wrote {write_metrics(args.out, {}, rows)} and {3 * len(rows)} plots')
+    return 0
+
+
+def _replay(args) -> int:
+    from cyl_msgs_util.player_node import replay
+    if not args.rate > 0:
+        raise ValueError(f'--rate must be positive, got {args.rate}')
+    counts = replay(args.bag, args.rate, args.topics)
+    print(f"replayed {sum(counts.values())} messages: {', '.join(f'{t} {n}' for t, n in counts.items())}")
+    return 0
+
+
+def _sweep(args) -> int:
+    import json
+    import time
+
+    from cyl_sim.scenario import load_scenario
+
+    from .batch import format_sweep_table, grid, run_batch, sample
+    scenario = load_scenario(args.scenario)
+    if args.duration is not None:
+        scenario = load_scenario(scenario.config | {'duration': args.duration})
+    k, c, mode = args.k or [None], args.c or [None], args.mode
+    if args.samples is not None:
+        if args.mass_scale:
+            raise ValueError('--samples and --mass-scale exclude each other')
+        instances = sample(args.samples, args.mass_range, args.seed, k, c, mode)
+    else:
+        if args.mass_range != [0.8, 1.2]:
+            raise ValueError('--mass-range applies to --samples only')
+        instances = grid(args.mass_scale or [None], k, c, mode)
+    started, reported = time.perf_counter(), [-1]
+
+    def progress(done, total):           # first called once the instances are validated
+        percent = 100 * done // total
+        if reported[0] < 0 or percent >= reported[0] + 10:
+            reported[0] = percent
+            print(f'sweep: {len(instances)} instances x {scenario.num_ticks} ticks of {scenario.name}: '
+                  f'{percent} %', file=sys.stderr, flush=True)
+    result = run_batch(scenario, instances, progress=progress)
+    rows = result.rows()
+    print(f'sweep: done in {time.perf_counter() - started:.1f} s ({result.plant_steps_per_s:.3g} plant steps/s)',
+          file=sys.stderr, flush=True)
+    print(format_sweep_table(rows))
+    if args.out is not None:
+        args.out.mkdir(parents=True, exist_ok=True)
+        path = args.out / 'sweep.json'
+        path.write_text(json.dumps({'scenario': scenario.config, 'rows': rows}, indent=1) + '\n')
+        print(f'wrote {path}')
+    return 0
+
+
+COMMANDS = {'run': _run, 'paper': _paper, 'analyze': _analyze, 'replay': _replay, 'sweep': _sweep}
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return COMMANDS[args.command](args)
+    except (ScenarioError, ValueError, OSError) as error:
+        print(f'cyl: error: {error}', file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        print('cyl: interrupted', file=sys.stderr)
+        return 130
 
 
 if __name__ == '__main__':

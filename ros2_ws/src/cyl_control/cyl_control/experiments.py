@@ -83,7 +83,7 @@ def format_table(rows: list) -> str:
         settle = '-' if row['settling_time'] is None else f"{row['settling_time']:.3f}"
         k = '-' if row['k'] is None else f"{row['k']:g}"
         c = '-' if row['c'] is None else f"{row['c']:g}"
-        lines.append(f"{row['name']:<18}{row['controller']:<18}{row['mode'] or '-':<11}{k:>5}{c:>6}  "
+        lines.append(f"{row['name']:<18}{row['controller'] or '-':<18}{row['mode'] or '-':<11}{k:>5}{c:>6}  "
                      f"{row['rms_error']:>10.5f}{row['iae']:>9.4f}{row['itae']:>9.4f}"
                      f"{row['final_error_norm']:>9.5f}{settle:>9}{row['torque_total_variation']:>12.4g}")
     return '\n'.join(lines)

@@ -10,13 +10,14 @@ from __future__ import annotations
 import heapq
 import importlib
 import os
+import struct
 import warnings
 from collections.abc import Iterable, Iterator
 from pathlib import Path
 from typing import NamedTuple
 
 import yaml
-from mcap.exceptions import EndOfFile
+from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
@@ -92,8 +93,8 @@ def _scan_complete_records(file: Path, topics: set[str] | None) -> list[BagMessa
                         type_name = _type_name(schemas.get(channel.schema_id))
                         messages.append(
                             BagMessage(channel.topic, type_name, record.log_time, record.data))
-        except EndOfFile:
-            pass  # the first incomplete record: everything before it was kept
+        except (EndOfFile, McapError, struct.error):
+            pass  # the first incomplete record (cut anywhere, even in its header): everything before it was kept
     messages.sort(key=lambda message: message.log_time_ns)  # stable: ties keep file order
     return messages
 
@@ -123,7 +124,7 @@ def read_bag(path, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
     yield from heapq.merge(*streams, key=lambda message: message.log_time_ns)
 
 
-def _message_class(type_name: str):
+def message_class(type_name: str):
     """The generated Python class of ``'pkg/msg/Type'``."""
     try:
         from rosidl_runtime_py.utilities import get_message
@@ -142,7 +143,7 @@ def read_messages(path, topics: Iterable[str] | None = None
     classes: dict[str, type] = {}
     for message in read_bag(path, topics):
         if message.type_name not in classes:
-            classes[message.type_name] = _message_class(message.type_name)
+            classes[message.type_name] = message_class(message.type_name)
         value = deserialize_message(message.raw, classes[message.type_name])
         yield message.topic, value, message.log_time_ns
 

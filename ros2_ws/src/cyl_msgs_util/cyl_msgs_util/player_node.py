@@ -1,0 +1,141 @@
+"""``player``: republishes a bag's messages, as stored and never deserialised, with their recorded timing.
+
+Messages go out in log-time order, message k at ``start + (log_time_k - log_time_0) / rate`` of wall time, on a
+``TICK_PERIOD`` wall timer (so within about one tick of that). The recorder's log time is the receive time on
+the system clock, and /clock is republished like any topic: nodes with ``use_sim_time`` follow the bag's
+simulation time, paced as it was recorded. Header stamps are left as recorded.
+
+Publishers use the types stored in the bag and the QoS of ``recorder_node.topic_qos``; they are created before
+the first message and ``start_delay`` s of wall time pass before it, for subscribers to discover them.
+"""
+from __future__ import annotations
+
+import time
+
+import rclpy
+from mcap.exceptions import McapError
+from rclpy.clock import Clock, ClockType
+from rclpy.context import Context
+from rclpy.experimental.events_executor import EventsExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+
+from cyl_msgs_util.bag_reader import message_class
+from cyl_msgs_util.bag_reader import bag_info, read_bag
+from cyl_msgs_util.node_support import ConfigurationError, declare, run_node
+from cyl_msgs_util.recorder_node import topic_qos
+
+TICK_PERIOD = 0.001   # s of wall time between checks for due messages
+START_DELAY = 0.5     # s of wall time from creating the publishers to the first message, by default
+
+
+class PlayerNode(Node):
+    """Thin shell around ``bag_reader.read_bag``: one publisher per recorded topic, raw bytes republished.
+
+    ``counts`` holds the messages published per topic; ``done`` is set after the last one (unless ``loop``).
+    """
+
+    def __init__(self, **node_options):
+        super().__init__('player', **node_options)
+        self.bag = declare(self, 'bag', '', 'bag directory or .mcap file to replay', read_only=True)
+        self.rate = declare(self, 'rate', 1.0, 'replay speed: bag seconds per wall second', minimum=1e-3,
+                            maximum=1e3, read_only=True)
+        requested = declare(self, 'topics', Parameter.Type.STRING_ARRAY, 'topics to replay (unset or empty: all)',
+                            read_only=True)
+        self.loop = declare(self, 'loop', False, 'start again after the last message', read_only=True)
+        start_delay = declare(self, 'start_delay', START_DELAY,
+                              'wall time from creating the publishers to the first message [s]', minimum=0.0,
+                              maximum=60.0, read_only=True)
+        if not self.bag:
+            raise ConfigurationError('parameter bag: no bag given')
+        try:
+            recorded = bag_info(self.bag)['topics']
+        except (OSError, McapError) as error:      # no such bag, or not an MCAP file
+            raise ConfigurationError(f'parameter bag: cannot read {self.bag}: {error}') from None
+        selected = [self.resolve_topic_name(topic) for topic in requested or () if topic] or list(recorded)
+        missing = [topic for topic in selected if topic not in recorded]
+        if missing:
+            self.get_logger().warning(f"not in {self.bag}: {', '.join(missing)}")
+        self.topics = [topic for topic in selected if topic in recorded]
+        self.publishers_by_topic = {}
+        for topic in self.topics:
+            type_name = recorded[topic]['type']
+            try:
+                msg_type = message_class(type_name)
+            except (ImportError, AttributeError, ValueError) as error:
+                raise ConfigurationError(f'bag {self.bag}: topic {topic}: message type {type_name!r} is not '
+                                         f'installed ({error})') from None
+            self.publishers_by_topic[topic] = self.create_publisher(msg_type, topic, topic_qos(topic))
+        self.counts = dict.fromkeys(self.topics, 0)
+        self.done = False
+        if sum(recorded[topic]['message_count'] for topic in self.topics) == 0:
+            self.get_logger().warning(f'nothing to replay in {self.bag}')
+            self.done = True
+            return
+        self.start(time.monotonic_ns() + round(start_delay * 1e9))
+        # Wall clock: the player publishes /clock itself, so a timer on simulation time would never fire.
+        self.timer = self.create_timer(TICK_PERIOD, self.publish_due, clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(f"replaying {', '.join(self.topics)} from {self.bag} at rate {self.rate:g}")
+
+    def start(self, wall_start_ns: int) -> None:
+        """Play the bag from its first message, which is due at ``wall_start_ns`` (time.monotonic_ns)."""
+        self.messages = read_bag(self.bag, self.topics)
+        self.pending = next(self.messages)
+        self.bag_start_ns = self.pending.log_time_ns
+        self.wall_start_ns = wall_start_ns
+
+    def publish_due(self) -> None:
+        """Publish every message whose log-time offset, divided by ``rate``, has elapsed on the wall clock."""
+        now_ns = time.monotonic_ns()
+        bag_elapsed_ns = (now_ns - self.wall_start_ns) * self.rate
+        while self.pending is not None and self.pending.log_time_ns - self.bag_start_ns <= bag_elapsed_ns:
+            # Publisher.publish takes bytes as a serialised message (rcl_publish_serialized_message).
+            self.publishers_by_topic[self.pending.topic].publish(self.pending.raw)
+            self.counts[self.pending.topic] += 1
+            self.pending = next(self.messages, None)
+        if self.pending is not None:
+            return
+        if self.loop:
+            self.start(now_ns)
+        else:
+            self.timer.cancel()
+            self.done = True
+            self.get_logger().info(f'replayed {sum(self.counts.values())} messages from {self.bag}')
+
+
+def replay(bag, rate: float = 1.0, topics=None, context: Context | None = None) -> dict[str, int]:
+    """Play ``bag`` once at ``rate`` (``topics``: None for all); return the messages published per topic.
+
+    ``context``: an initialised rclpy Context to publish in; None creates one (domain ``ROS_DOMAIN_ID``) for the
+    replay and shuts it down after. Raises ConfigurationError for an unreadable bag.
+    """
+    owned = context is None
+    if owned:
+        context = Context()
+        rclpy.init(context=context)
+    overrides = [Parameter('bag', value=str(bag)), Parameter('rate', value=float(rate))]
+    if topics:
+        overrides.append(Parameter('topics', value=list(topics)))
+    node = executor = None
+    try:
+        node = PlayerNode(context=context, parameter_overrides=overrides)
+        executor = EventsExecutor(context=context)
+        executor.add_node(node)
+        while context.ok() and not node.done:
+            executor.spin_once(timeout_sec=0.1)
+        return dict(node.counts)
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        if owned:
+            context.try_shutdown()
+
+
+def main(args=None):
+    raise SystemExit(run_node(PlayerNode, args))
+
+
+if __name__ == '__main__':
+    main()
