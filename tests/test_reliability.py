@@ -244,3 +244,36 @@ def test_watchdog_acts_within_its_timeout_when_the_controller_is_killed_and_trac
 
 def q_d_at(t):
     return np.array([0.5 * np.sin(t), 0.4 + 0.1 * np.sin(t), 0.3 + 0.1 * np.sin(t)])
+
+
+def test_sixty_seconds_free_running_at_1khz_with_the_recorder_loses_nothing(paper, ros_domain, tmp_path):
+    from conftest import short
+    from cyl_control.graph import Graph
+    from cyl_control.pipeline import recorder_factory
+    from cyl_msgs_util.bag_reader import bag_info
+
+    bag = tmp_path / 'bag'
+    published = {qos.JOINT_STATES: 0, qos.JOINT_COMMANDS: 0, qos.CLOCK: 0, qos.DESIRED: 0}
+
+    def counting(publisher):
+        publish = publisher.publish
+
+        def wrapper(msg):
+            published[publisher.topic_name] += 1
+            publish(msg)
+        publisher.publish = wrapper
+
+    with Graph(short(paper, 60.0), 'robust', mode='free_running', domain_id=ros_domain,
+               extra_nodes=[recorder_factory(bag)]) as graph:
+        trajectory = graph.nodes[1]
+        for publisher in (graph.plant.state_publisher, graph.plant.clock_publisher, graph.controller.publisher):
+            counting(publisher)
+        published[qos.DESIRED] = trajectory.next_tick // trajectory.window   # windows sent before counting
+        counting(trajectory.publisher)
+        graph.start()
+        graph.spin_until(lambda: False, timeout=300)
+        for _ in range(100):
+            graph.executor.spin_once(timeout_sec=0.01)
+        assert graph.plant.exit_status == 0 and graph.plant.plant.tick == 60_000
+    counts = {topic: entry['message_count'] for topic, entry in bag_info(bag)['topics'].items()}
+    assert counts == published
