@@ -142,3 +142,16 @@ def test_unknown_parameter_and_mode_are_refused(paper):
         make_controller('robust', paper, mode='tanh')
     with pytest.raises(ValueError, match="unknown controller 'lqr'"):
         make_controller('lqr', paper)
+
+
+@pytest.mark.parametrize('alpha', [0.35, 0.8, -0.5, -1.2])
+def test_grunwald_letnikov_agrees_with_differint(alpha):
+    """Independent check: differint's GL at the end of the domain equals the streaming operator's value."""
+    from differint.differint import GL
+    def signal(t):
+        return np.sin(3 * t) + t ** 2 + 0.5
+    for end in (0.25, 1.0):
+        grid = np.linspace(0.0, end, 400)
+        operator = GrunwaldLetnikov(alpha, grid[1] - grid[0], 1)
+        ours = [operator.update([signal(t)])[0] for t in grid][-1]
+        assert ours == pytest.approx(GL(alpha, signal, 0.0, end, 400)[-1], rel=1e-12)
