@@ -16,13 +16,13 @@ from __future__ import annotations
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
-from rclpy.parameter import Parameter as RosParameter
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import desired_points, joint_state_arrays, joint_state_msg
-from cyl_msgs_util.node_support import ConfigurationError, Diagnostics, declare, declare_scenario, guarded, run_node
+from cyl_msgs_util.node_support import (ConfigurationError, Diagnostics, declare, declare_scenario, guarded,
+                                        on_sim_time, run_node)
 from cyl_sim.integrator import seconds
 
 from .controllers import CONTROLLERS, controller_class
@@ -33,10 +33,7 @@ class ControllerNode(Node):
     """Computes one torque command per state message with the hosted controller."""
 
     def __init__(self, controller: str = 'robust', node_name: str | None = None, **node_options):
-        node_options.setdefault('parameter_overrides', [])
-        node_options['parameter_overrides'] = [RosParameter('use_sim_time', value=True)] + \
-            list(node_options['parameter_overrides'])
-        super().__init__(node_name or f'{controller}_controller', **node_options)
+        super().__init__(node_name or f'{controller}_controller', **on_sim_time(node_options))
         self.scenario = declare_scenario(self)
         self.controller_name = declare(self, 'controller', controller, 'the active controller',
                                        choices=tuple(CONTROLLERS))

@@ -13,6 +13,7 @@ import sys
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
+from rclpy.parameter import Parameter as RosParameter
 from rclpy.experimental.events_executor import EventsExecutor
 
 from cyl_msgs_util import qos
@@ -23,6 +24,13 @@ EXIT_CONFIG_ERROR = 2
 
 class ConfigurationError(ValueError):
     """A node's parameters do not make a valid configuration; the message names the parameter."""
+
+
+def on_sim_time(node_options: dict) -> dict:
+    """``node_options`` with ``use_sim_time`` true unless the caller's overrides set it (every node but the plant,
+    the clock's source, runs on simulation time)."""
+    overrides = list(node_options.get('parameter_overrides', []))
+    return node_options | {'parameter_overrides': [RosParameter('use_sim_time', value=True)] + overrides}
 
 
 def descriptor(description: str, minimum=None, maximum=None, choices=None, integer=False,

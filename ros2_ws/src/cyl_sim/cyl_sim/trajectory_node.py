@@ -12,14 +12,14 @@ from trajectory_msgs.msg import JointTrajectory
 from cyl_sim.integrator import seconds
 from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import desired_window_msg, stamp_to_ns
-from cyl_msgs_util.node_support import declare, declare_scenario, run_node
+from cyl_msgs_util.node_support import declare, declare_scenario, on_sim_time, run_node
 
 
 class TrajectoryNode(Node):
     """Thin shell around the scenario's trajectory generator."""
 
     def __init__(self, **node_options):
-        super().__init__('trajectory', **node_options)
+        super().__init__('trajectory', **on_sim_time(node_options))
         self.scenario = declare_scenario(self)
         self.window = declare(self, 'window', 200, 'points per /desired message (one per control tick)',
                               minimum=1, maximum=100_000, integer=True, read_only=True)
