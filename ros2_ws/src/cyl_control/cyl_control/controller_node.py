@@ -113,12 +113,18 @@ class ControllerNode(Node):
         self.publisher.publish(command)
 
     def desired_for(self, stamp: int):
-        """The desired at ``stamp``, or the latest earlier one within the tolerance; older points are dropped."""
-        earlier = [s for s in self.desired if s < stamp]
-        newest_earlier = max(earlier, default=None)
+        """The desired at ``stamp``, or the latest earlier one within the tolerance; older points are dropped.
+
+        /desired windows arrive in time order, so the dict's insertion order is time order: pruning stops at the
+        first point not before ``stamp``."""
+        earlier = []
+        for point_stamp in self.desired:
+            if point_stamp >= stamp:
+                break
+            earlier.append(point_stamp)
+        newest_earlier = earlier.pop() if earlier else None
         for old in earlier:
-            if old != newest_earlier:
-                del self.desired[old]
+            del self.desired[old]
         if stamp in self.desired:
             return self.desired[stamp]
         if newest_earlier is not None and stamp - newest_earlier <= self.desired_tolerance_ns:
