@@ -265,7 +265,7 @@ def test_sixty_seconds_free_running_at_1khz_with_the_recorder_loses_nothing(pape
 
     with Graph(short(paper, 60.0), 'robust', mode='free_running', domain_id=ros_domain,
                extra_nodes=[recorder_factory(bag)]) as graph:
-        trajectory = graph.nodes[1]
+        trajectory = graph.trajectory
         for publisher in (graph.plant.state_publisher, graph.plant.clock_publisher, graph.controller.publisher):
             counting(publisher)
         published[qos.DESIRED] = trajectory.next_tick // trajectory.window   # windows sent before counting

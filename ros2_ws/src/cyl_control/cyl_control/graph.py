@@ -91,6 +91,7 @@ def scenario_file(config: dict, directory: Path) -> Path:
     return path
 
 
+PROGRESS_PERIOD = 0.5   #: wall time between progress reports of ``Graph.run`` [s]
 GRAPH_TOPICS = {qos.JOINT_STATES, qos.JOINT_COMMANDS, qos.DESIRED, qos.CLOCK}
 
 
@@ -117,10 +118,10 @@ class Graph:
     """
 
     def __init__(self, scenario, controller: str, overrides: dict | None = None, mode: str = 'lockstep',
-                 real_time_factor: float = 1.0, domain_id: int | None = None, extra_nodes=()):
+                 real_time_factor: float = 1.0, domain_id: int | None = None, extra_nodes=(), collect: bool = True):
         self.scenario, self.controller_name = scenario, controller
         self._settings = dict(overrides=overrides or {}, mode=mode, real_time_factor=float(real_time_factor),
-                              domain_id=domain_id, extra_nodes=extra_nodes)
+                              domain_id=domain_id, extra_nodes=extra_nodes, collect=collect)
         self._stack = ExitStack()
 
     def __enter__(self) -> 'Graph':
@@ -135,9 +136,10 @@ class Graph:
                  for key, value in settings['overrides'].items()]
         self.controller = ControllerNode(self.controller_name, context=context,
                                          parameter_overrides=common + gains)
-        self.collector = Collector(self.scenario, context=context)
-        self.nodes = [self.plant, TrajectoryNode(context=context, parameter_overrides=common), self.controller,
-                      self.collector] + [factory(context) for factory in settings['extra_nodes']]
+        self.trajectory = TrajectoryNode(context=context, parameter_overrides=common)
+        self.collector = Collector(self.scenario, context=context) if settings['collect'] else None
+        self.nodes = [node for node in (self.plant, self.trajectory, self.controller, self.collector) if node]
+        self.nodes += [factory(context) for factory in settings['extra_nodes']]
         self.executor = EventsExecutor(context=context)
         for node in self.nodes:
             self.executor.add_node(node)
@@ -174,15 +176,24 @@ class Graph:
             if time.monotonic() > deadline:
                 raise TimeoutError(f'graph run did not finish within {timeout:g} s (tick {self.plant.plant.tick})')
 
-    def run(self, timeout: float = 600.0, progress=None) -> RunRecord:
-        """Start, run to the end of the scenario and return the collected record."""
+    def run(self, timeout: float = 600.0, progress=None) -> RunRecord | None:
+        """Start, run to the end of the scenario and return the collected record (None without a collector).
+
+        The executor spins in C++ until the plant's ``finished`` future completes, returning to Python only every
+        ``PROGRESS_PERIOD`` s for progress and the timeout."""
         self.start()
-        self.spin_until(lambda: False, timeout, progress)
+        deadline = time.monotonic() + timeout
+        while not self.plant.finished.done():
+            self.executor.spin_until_future_complete(self.plant.finished, timeout_sec=PROGRESS_PERIOD)
+            if progress is not None:
+                progress(self.plant.plant.tick, self.scenario.num_ticks)
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'graph run did not finish within {timeout:g} s (tick {self.plant.plant.tick})')
         if self.plant.failure:
             raise RuntimeError(f'plant stopped: {self.plant.failure}')
-        for _ in range(20):            # deliver the last messages to the collector
+        for _ in range(20):            # deliver the last messages to the collector and the extra nodes
             self.executor.spin_once(timeout_sec=0.01)
-        return self.collector.record()
+        return None if self.collector is None else self.collector.record()
 
 
 def run_graph(scenario, controller: str, overrides: dict | None = None, timeout: float = 600.0, progress=None,

@@ -31,7 +31,7 @@ def recorder_factory(bag: Path, compression: str = 'zstd'):
 def run_spec_recorded(spec, bag: Path, scenario_overrides: dict | None = None, progress=None):
     """(record read back from ``bag``, metrics row) of ``spec`` run through the graph with the recorder."""
     scenario, controller = spec.build(scenario_overrides)
-    with Graph(scenario, spec.controller, spec.overrides, extra_nodes=[recorder_factory(bag)]) as graph:
+    with Graph(scenario, spec.controller, spec.overrides, extra_nodes=[recorder_factory(bag)], collect=False) as graph:
         graph.run(progress=progress)
     record = record_from_bag(bag)
     return record, spec.describe(controller, scenario) | {'bag': str(bag)} | record.metrics()

@@ -22,6 +22,7 @@ import time
 
 import numpy as np
 from rclpy.node import Node
+from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 
@@ -82,6 +83,7 @@ class PlantNode(Node):
         self.pending_torque = None       # free running: the latest admitted command, not yet applied
         self.watchdog_active = False
         self.started = self.state_published = self.done = False
+        self.finished = Future()         #: completes when the run ends (result: the exit status)
         self.exit_status = 0
         self.failure = None
         self.last_progress = time.monotonic()
@@ -194,6 +196,7 @@ class PlantNode(Node):
         """End the run, with an error (exit status 1) when ``failure`` says what went wrong."""
         self.done = True
         self.timer.cancel()
+        self.finished.set_result(0 if failure is None else 1)
         if failure is None:
             self.get_logger().info(f'run complete at t = {self.plant.time_ns / 1e9:g} s')
             return

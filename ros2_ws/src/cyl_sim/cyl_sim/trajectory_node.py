@@ -1,18 +1,20 @@
 """``trajectory``: publishes the desired q_d, dq_d, ddq_d on /desired as trajectory_msgs/JointTrajectory.
 
 The desired does not depend on the state, so the node publishes it ahead in windows of ``window`` points, one
-per control tick; a window starts when /clock reaches the middle of the previous one, so a controller never waits.
+per control tick. It follows simulation time through its own clock (``use_sim_time``), checked every
+``poll_period`` s of wall time, and publishes the next window once simulation time has passed the middle of the
+last one, so a controller never waits for it (at 1 kHz, half a 1000-point window is 0.5 s of simulation time).
 """
 from __future__ import annotations
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rosgraph_msgs.msg import Clock
 from trajectory_msgs.msg import JointTrajectory
 
-from cyl_sim.integrator import seconds
 from cyl_msgs_util import qos
-from cyl_msgs_util.conversions import desired_window_msg, stamp_to_ns
-from cyl_msgs_util.node_support import declare, declare_scenario, on_sim_time, run_node
+from cyl_msgs_util.conversions import desired_window_msg
+from cyl_msgs_util.node_support import declare, declare_scenario, guarded, on_sim_time, run_node
+from cyl_sim.integrator import seconds
 
 
 class TrajectoryNode(Node):
@@ -21,13 +23,16 @@ class TrajectoryNode(Node):
     def __init__(self, **node_options):
         super().__init__('trajectory', **on_sim_time(node_options))
         self.scenario = declare_scenario(self)
-        self.window = declare(self, 'window', 200, 'points per /desired message (one per control tick)',
+        self.window = declare(self, 'window', 1000, 'points per /desired message (one per control tick)',
                               minimum=1, maximum=100_000, integer=True, read_only=True)
+        poll_period = declare(self, 'poll_period', 0.005, 'wall time between checks of simulation time [s]',
+                              minimum=1e-4, maximum=1.0, read_only=True)
         self.publisher = self.create_publisher(JointTrajectory, qos.DESIRED, qos.DESIRED_QOS)
-        self.create_subscription(Clock, qos.CLOCK, self.on_clock, qos.CLOCK_QOS)
         self.next_tick = 0
         self.done = False
         self.publish_window()
+        # a wall-clock timer: a simulation-time timer would not fire before /clock arrives
+        self.create_timer(poll_period, guarded(self, self.publish_due), clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def publish_window(self) -> None:
         """Publish the points of ticks next_tick .. next_tick + window - 1 (not past the run's last tick)."""
@@ -38,8 +43,9 @@ class TrajectoryNode(Node):
                                                   [sample(seconds(k * period_ns)) for k in ticks]))
         self.next_tick = ticks.stop
 
-    def on_clock(self, msg: Clock) -> None:
-        tick = stamp_to_ns(msg.clock) // self.scenario.period_ns
+    def publish_due(self) -> None:
+        """Publish windows until the published points reach half a window past the current simulation time."""
+        tick = self.get_clock().now().nanoseconds // self.scenario.period_ns
         while self.next_tick <= self.scenario.num_ticks and tick >= self.next_tick - self.window // 2:
             self.publish_window()
         if tick >= self.scenario.num_ticks:
