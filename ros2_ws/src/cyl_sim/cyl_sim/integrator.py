@@ -75,7 +75,12 @@ class Plant:
 
     def step(self, tau) -> None:
         """Advance one control period under the constant torque ``tau`` [N m, N, N]."""
-        tau1, tau2, tau3 = _check_vector(tau, 'tau').tolist()
+        try:
+            tau1, tau2, tau3 = (float(v) for v in tau)
+        except (TypeError, ValueError):
+            tau1 = tau2 = tau3 = None
+        if tau1 is None or not (math.isfinite(tau1) and math.isfinite(tau2) and math.isfinite(tau3)):
+            _check_vector(tau, 'tau')      # raises, naming the problem
         acceleration = self.manipulator.joint_acceleration
 
         def derivative(t, x):

@@ -94,10 +94,15 @@ class Disturbances:
         return cls(viscous=(0.9,) * 3, static=(0.9,) * 3, external=(10.0,) * 3)
 
 
+def inertia_diagonal(params: ManipulatorParameters, q) -> np.ndarray:
+    """The diagonal of M(q) (Eq. 31 is diagonal) [kg m^2, kg, kg]."""
+    radial = params.radial_mass
+    return np.array([params.J13 + radial * q[1] ** 2, radial, params.m3])
+
+
 def inertia_matrix(params: ManipulatorParameters, q) -> np.ndarray:
     """M(q) of Eq. 31 [kg, kg m^2]."""
-    radial = params.radial_mass
-    return np.diag([params.J13 + radial * q[1] ** 2, radial, params.m3])
+    return np.diag(inertia_diagonal(params, q))
 
 
 def coriolis_matrix(params: ManipulatorParameters, q, dq) -> np.ndarray:

@@ -62,10 +62,10 @@ class CommandGate:
 
     def clamp(self, torque: np.ndarray) -> np.ndarray:
         """``torque`` limited to the per-joint bounds; a clamped command counts as a saturation."""
-        clamped = np.clip(torque, -self._limit, self._limit)
-        if not np.array_equal(clamped, torque):
-            self.saturated += 1
-        return clamped
+        if (np.abs(torque) <= self._limit).all():
+            return torque
+        self.saturated += 1
+        return np.clip(torque, -self._limit, self._limit)
 
     def _refusal(self, expected_stamp, stamp, names, effort, max_age):
         if joint_order(names) is None:

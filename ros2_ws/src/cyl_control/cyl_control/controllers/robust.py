@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from cyl_sim.model import coriolis_matrix, gravity_vector, inertia_matrix
+from cyl_sim.model import coriolis_matrix, gravity_vector, inertia_diagonal
 
 from .base import Controller, Parameter
 
@@ -90,10 +90,10 @@ class RobustController(Controller):
         self._gravity = gravity_vector(self.nominal)
 
     def equivalent_control_bound(self, dq, dq_d, ddq_d, error_rate) -> float:
-        """||u_eq|| of Eq. 29."""
-        norm = np.linalg.norm
-        return (self.rho * norm(ddq_d) + self.alpha * norm(dq_d) + self.beta * norm(dq)
-                + self.d * norm(error_rate) + self.phi)
+        """||u_eq|| of Eq. 29 (Euclidean norms of 3-vectors)."""
+        norm = math.hypot
+        return (self.rho * norm(*ddq_d) + self.alpha * norm(*dq_d) + self.beta * norm(*dq)
+                + self.d * norm(*error_rate) + self.phi)
 
     def switching(self, surface) -> np.ndarray:
         """sign(S), S or sat(S / Phi), by mode."""
@@ -107,6 +107,6 @@ class RobustController(Controller):
         error, error_rate = q_d - q, dq_d - dq
         surface = sliding_surface(error, error_rate, self.c)
         u = self.k * self.equivalent_control_bound(dq, dq_d, ddq_d, error_rate) * self.switching(surface)
-        # Eq. 8 with M0 for M: tau = M0 (ddq_d + u) + C0 dq_d + G0
-        return (inertia_matrix(self.nominal, q) @ (ddq_d + u) + coriolis_matrix(self.nominal, q, dq) @ dq_d
+        # Eq. 8 with M0 for M: tau = M0 (ddq_d + u) + C0 dq_d + G0 (M0 is diagonal)
+        return (inertia_diagonal(self.nominal, q) * (ddq_d + u) + coriolis_matrix(self.nominal, q, dq) @ dq_d
                 + self._gravity)
