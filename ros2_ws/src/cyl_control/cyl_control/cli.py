@@ -96,6 +96,8 @@ def build_parser() -> argparse.ArgumentParser:
     sweep.add_argument('--mass-range', nargs=2, type=float, default=[0.8, 1.2], metavar=('LOW', 'HIGH'),
                        help='range of the --samples mass scales (default: 0.8 1.2)')
     sweep.add_argument('--duration', type=float, metavar='S', help='override the scenario duration [s]')
+    sweep.add_argument('--workers', type=int, default=1, metavar='N',
+                       help='processes integrating chunks of the batch in parallel (default: 1)')
     sweep.add_argument('--out', type=Path, metavar='DIR', help='write DIR/sweep.json')
     return parser
 
@@ -194,7 +196,7 @@ def _sweep(args) -> int:
             reported[0] = percent
             print(f'sweep: {len(instances)} instances x {scenario.num_ticks} ticks of {scenario.name}: '
                   f'{percent} %', file=sys.stderr, flush=True)
-    result = run_batch(scenario, instances, progress=progress)
+    result = run_batch(scenario, instances, progress=progress, workers=args.workers)
     rows = result.rows()
     print(f'sweep: done in {time.perf_counter() - started:.1f} s ({result.plant_steps_per_s:.3g} plant steps/s)',
           file=sys.stderr, flush=True)

@@ -1,0 +1,439 @@
+"""Batch engine: many instances of one scenario's closed loop integrated together, vectorised over the batch.
+
+An instance is the scenario with its own true mass scale (``true_mass_scale``: J13, m2, m3 = scale x nominal) and
+its own controller constants (robust: mode, k, c, ...; pid: kp, ki, kd). Every instance runs exactly the tick
+sequence of the offline engine (``engine.run_offline``): at t_k the controller's torque for (q_k, dq_k) and the
+desired at t_k, clamped to the plant's torque limits (``cyl_sim.safety.SafetyLimits``), is held over [t_k, t_k+1)
+with RK4 (``cyl_sim.integrator.rk4_step``, ``substeps`` per period). The results equal running each instance
+alone through the offline engine (tests/test_batch.py: every state to 1e-9).
+
+Arrays are joint-major: a batch state is (6, B) (q1..q3, dq1..dq3 rows), torques (3, B); per-instance constants
+are (B,) arrays broadcasting along the joint axis. The scalar modules' code does the work wherever it is written
+for arrays: the plant is ``Manipulator.joint_acceleration`` with per-instance masses (``LumpedParameters`` of
+arrays), the robust law reuses ``RobustController.switching``, ``sliding_surface`` and the derived constants of
+``robust_bounds`` (through ``from_scenario``), and PID is ``PidController.torque`` unchanged; only what the scalar
+code writes as 3x3 matrix products or vector norms is written here per component (``nominal_torque``,
+``equivalent_control_bound``), and tested against it.
+
+Metrics are accumulated tick by tick (``StreamingMetrics``: the definitions of ``metrics.compute_metrics``, tested
+equal to it on recorded runs); with ``record=True`` the whole run is kept and ``compute_metrics`` itself is used.
+Instances are integrated in chunks of ``chunk`` instances (default 8192, the fastest of the sizes 4096-24576
+tried on the 2-core development machine: a chunk's (B,) arrays are 64 kB); ``workers`` > 1 runs chunks in that
+many processes.
+
+    from cyl_control.batch import grid, run_batch
+    result = run_batch(load_scenario('paper'), grid(mass_scale=[1.0, 1.2], k=[0.5, 1, 2], c=[10, 15]))
+    result.rows()      # one dict per instance: controller, mode, k, c, mass_scale, finite, saturated, metrics
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cyl_sim.integrator import rk4_step, seconds
+from cyl_sim.model import LumpedParameters, Manipulator
+from cyl_sim.safety import SafetyLimits
+
+from .controllers import make_controller
+from .controllers.pid import PidController
+from .controllers.robust import RobustController, sliding_surface
+from .engine import RunRecord
+from .metrics import METRIC_KEYS, SETTLING_THRESHOLD, compute_metrics
+
+BATCH_CONTROLLERS = ('robust', 'pid')
+DEFAULT_CHUNK = 8192
+
+
+@dataclass(frozen=True)
+class Instance:
+    """One member of a batch: the scenario with masses ``mass_scale`` x nominal (None: the scenario's own
+    ``true_mass_scale``) under ``controller`` with the constants ``params`` (any of its declared parameters)."""
+
+    mass_scale: float | None = None
+    controller: str = 'robust'
+    params: dict = field(default_factory=dict)
+
+    def scenario_overrides(self) -> dict:
+        """What makes this instance's scenario out of the batch's: for running it alone (``load_scenario``)."""
+        return {} if self.mass_scale is None else {'true_mass_scale': float(self.mass_scale)}
+
+
+def grid(mass_scale=(None,), k=(None,), c=(None,), mode=('linear',)) -> list:
+    """Robust-controller instances for every combination of the given values (None: the default)."""
+    return [Instance(s, 'robust', {name: value for name, value in (('mode', m), ('k', kk), ('c', cc))
+                                   if value is not None})
+            for m in mode for cc in c for kk in k for s in mass_scale]
+
+
+def sample(count: int, mass_range=(0.8, 1.2), seed: int = 0, k=(None,), c=(None,), mode=('linear',)) -> list:
+    """``count`` mass scales drawn uniformly from ``mass_range`` (numpy default_rng(seed)), each under every
+    combination of k, c and mode."""
+    low, high = (float(v) for v in mass_range)
+    if count < 1:
+        raise ValueError(f'the number of samples must be positive, got {count}')
+    if not 0.0 < low <= high or not math.isfinite(high):
+        raise ValueError(f'mass range must be 0 < low <= high, got {list(mass_range)}')
+    scales = np.random.default_rng(seed).uniform(low, high, count)
+    return grid([float(s) for s in scales], k, c, mode)
+
+
+def nominal_torque(nominal, q, dq, velocity, acceleration):
+    """M0(q) acceleration + C0(q, dq) velocity + G0 per component, for (3, B) arrays: Eq. 8's model terms, the
+    model terms of ``RobustController.torque`` (``inertia_matrix``, ``coriolis_matrix``, ``gravity_vector``)
+    written out (M0 is diagonal, C0 has three non-zero entries)."""
+    radial = nominal.radial_mass
+    radial_q2 = radial * q[1]
+    return np.stack((
+        (nominal.J13 + radial * q[1] ** 2) * acceleration[0] + radial_q2 * dq[1] * velocity[0]
+        + radial_q2 * dq[0] * velocity[1],
+        radial * acceleration[1] - radial_q2 * dq[0] * velocity[0],
+        nominal.m3 * acceleration[2] - nominal.m3 * nominal.g,
+    ))
+
+
+def _column_norm(values) -> np.ndarray:
+    """||v|| of every column of a (3, B) or (3, 1) array."""
+    return np.sqrt(np.add.reduce(values * values, axis=0))
+
+
+class BatchRobust(RobustController):
+    """``RobustController`` over a batch of one mode: its constants are (B,) arrays, its signals (3, B);
+    ``switching`` (sign, linear, saturation) and ``sliding_surface`` are the scalar controller's own."""
+
+    def equivalent_control_bound(self, dq, dq_d, ddq_d, error_rate):
+        """||u_eq|| of Eq. 29 per instance."""
+        return (self.rho * _column_norm(ddq_d) + self.alpha * _column_norm(dq_d) + self.beta * _column_norm(dq)
+                + self.d * _column_norm(error_rate) + self.phi)
+
+    def torque(self, t, q, dq, q_d, dq_d, ddq_d):
+        error, error_rate = q_d - q, dq_d - dq
+        surface = sliding_surface(error, error_rate, self.c)
+        u = self.k * self.equivalent_control_bound(dq, dq_d, ddq_d, error_rate) * self.switching(surface)
+        return nominal_torque(self.nominal, q, dq, dq_d, ddq_d + u)
+
+
+class BatchPid(PidController):
+    """``PidController`` (its ``torque`` unchanged) with (B,) gains and a (3, B) error integral."""
+
+    def __init__(self, scenario, size: int, **gains):
+        self.size = size
+        super().__init__(scenario, **gains)
+
+    def reset(self) -> None:
+        self.error_integral = np.zeros((3, self.size))
+
+
+BATCH_CLASSES = {'robust': BatchRobust, 'pid': BatchPid}
+
+
+def batch_controller(scenario, controllers: list):
+    """One batched controller for scalar ``controllers`` of one class (and, robust, one mode): every numeric
+    constant stacked into a (B,) array."""
+    first = controllers[0]
+    if first.name not in BATCH_CLASSES:
+        raise ValueError(f"the batch engine runs {', '.join(BATCH_CONTROLLERS)} controllers, not {first.name!r}")
+    values = {}
+    for name, value in first.values.items():
+        if isinstance(value, str):
+            if any(c.values[name] != value for c in controllers):
+                raise ValueError(f'a batched controller needs one {name}, got several')
+            values[name] = value
+        else:
+            values[name] = np.array([c.values[name] for c in controllers], dtype=float)
+    cls = BATCH_CLASSES[first.name]
+    return cls(scenario, len(controllers), **values) if cls is BatchPid else cls(scenario, **values)
+
+
+class StreamingMetrics:
+    """The metrics of ``compute_metrics`` for B instances, accumulated one tick at a time.
+
+    ``update(t, error, torque)`` with (3, B) arrays at every tick k = 0..N, t_k = k h; ``result()`` gives the
+    (B,) or (3, B) arrays of every METRIC_KEYS entry (settling_time NaN where ``compute_metrics`` gives None).
+    """
+
+    def __init__(self, size: int):
+        self.size = size
+        self.ticks = 0
+        zeros = np.zeros
+        self.sum_norm2, self.iae, self.ise, self.itae = zeros(size), zeros(size), zeros(size), zeros(size)
+        self.max_abs, self.sum_tau2, self.peak = zeros((3, size)), zeros((3, size)), zeros((3, size))
+        self.variation = zeros(size)
+        self.last_above = np.full(size, -1, dtype=np.int64)
+        self.prev = None    # (t, norm, norm^2, t norm, torque) of the previous tick
+
+    def update(self, t: float, error, torque) -> None:
+        norm2 = np.add.reduce(error * error, axis=0)
+        norm = np.sqrt(norm2)
+        weighted = t * norm
+        if self.prev is not None:
+            t0, norm0, norm20, weighted0, torque0 = self.prev
+            dt = t - t0
+            self.iae += 0.5 * (norm + norm0) * dt
+            self.ise += 0.5 * (norm2 + norm20) * dt
+            self.itae += 0.5 * (weighted + weighted0) * dt
+            self.variation += np.add.reduce(np.abs(torque - torque0), axis=0)
+        self.sum_norm2 += norm * norm
+        np.maximum(self.max_abs, np.abs(error), out=self.max_abs)
+        self.sum_tau2 += torque * torque
+        np.maximum(self.peak, np.abs(torque), out=self.peak)
+        self.last_above[norm >= SETTLING_THRESHOLD] = self.ticks
+        self.prev = (t, norm, norm2, weighted, torque)     # the caller hands a new torque array every tick
+        self.ticks += 1
+
+    def result(self, period_ns: int) -> dict:
+        """Every METRIC_KEYS entry as an array over the batch; ``period_ns`` places the settling tick (t_0 = 0)."""
+        count = self.ticks
+        settled = self.last_above + 1
+        settling = np.where(self.last_above == count - 1, np.nan, settled * period_ns / 1e9)   # t_k = k h
+        return {
+            'rms_error': np.sqrt(self.sum_norm2 / count),
+            'iae': self.iae.copy(), 'ise': self.ise.copy(), 'itae': self.itae.copy(),
+            'max_abs_error': self.max_abs.copy(),
+            'final_error_norm': self.prev[1].copy(),
+            'settling_time': settling,
+            'rms_torque': np.sqrt(self.sum_tau2 / count),
+            'peak_torque': self.peak.copy(),
+            'torque_total_variation': self.variation.copy(),
+        }
+
+
+def _metric_dicts(arrays: dict, size: int) -> list:
+    """Per-instance metric dicts (the shape of ``compute_metrics``) from ``StreamingMetrics.result`` arrays."""
+    rows = []
+    for i in range(size):
+        row = {}
+        for key in METRIC_KEYS:
+            value = arrays[key][..., i]
+            if value.ndim:
+                row[key] = value.tolist()
+            elif key == 'settling_time' and math.isnan(value):
+                row[key] = None
+            else:
+                row[key] = float(value)
+        rows.append(row)
+    return rows
+
+
+@dataclass
+class BatchResult:
+    """What ``run_batch`` returns, in the order of the instances given."""
+
+    instances: list               #: the ``Instance`` objects
+    mass_scales: np.ndarray       #: (B,) the effective true mass scales
+    values: list                  #: per instance, the controller's validated constants (defaults included)
+    time: np.ndarray              #: t_k [s], (N+1,)
+    metrics: list                 #: one ``compute_metrics``-shaped dict per instance
+    finite: np.ndarray            #: (B,) bool: the state stayed finite (else its metrics are meaningless)
+    saturated: np.ndarray         #: (B,) ticks at which the torque limit clamped the command
+    wall_time: float              #: seconds spent integrating (controllers, plant, metrics)
+    records: dict | None = None   #: with record=True: 'q', 'dq', 'q_d', 'dq_d', 'ddq_d', 'tau' arrays (B, N+1, 3)
+
+    @property
+    def plant_steps_per_s(self) -> float:
+        """Instances x control ticks integrated per wall second."""
+        return len(self.instances) * (len(self.time) - 1) / self.wall_time
+
+    def record(self, index: int) -> RunRecord:
+        """Instance ``index``'s run as the offline engine's RunRecord (needs record=True)."""
+        if self.records is None:
+            raise ValueError('run_batch(record=True) keeps the runs; this batch was run without')
+        return RunRecord(time=self.time, **{name: values[index] for name, values in self.records.items()})
+
+    def rows(self) -> list:
+        """One dict per instance: controller, mode, k, c (the values used, defaults included), mass_scale (the
+        effective one), finite, saturated and the metrics (non-finite values as None)."""
+        rows = []
+        for instance, scale, values, metrics, finite, saturated in zip(
+                self.instances, self.mass_scales, self.values, self.metrics, self.finite, self.saturated):
+            row = {'controller': instance.controller, 'mode': values.get('mode'), 'k': values.get('k'),
+                   'c': values.get('c'), 'mass_scale': float(scale), 'finite': bool(finite),
+                   'saturated': int(saturated)}
+            rows.append(row | {key: _finite_or_none(value) for key, value in metrics.items()})
+        return rows
+
+
+def _finite_or_none(value):
+    if isinstance(value, list):
+        return [_finite_or_none(v) for v in value]
+    return value if value is None or math.isfinite(value) else None
+
+
+def _controllers(scenario, instances) -> list:
+    """A validated scalar controller per instance, one object per distinct (controller, params)."""
+    built, result = {}, []
+    for instance in instances:
+        if instance.controller not in BATCH_CONTROLLERS:
+            raise ValueError(f"the batch engine runs {', '.join(BATCH_CONTROLLERS)} controllers, "
+                             f'not {instance.controller!r}')
+        key = (instance.controller, tuple(sorted(instance.params.items())))
+        if key not in built:
+            built[key] = make_controller(instance.controller, scenario, **instance.params)
+        result.append(built[key])
+    return result
+
+
+def _step(acceleration, X, torque, t0: float, h: float, substeps: int):
+    """``Plant.step`` for a (6, B) state: ``rk4_step`` on its six rows (each a (B,) array) under the held torque."""
+    tau1, tau2, tau3 = torque
+
+    def derivative(t, x):
+        return x[3:] + list(acceleration(t, *x, tau1, tau2, tau3))
+
+    state = list(X)
+    for j in range(substeps):
+        state = rk4_step(derivative, t0 + j * h, state, h)
+    return np.stack(state)
+
+
+def _run_chunk(scenario, masses, groups, limits, count, record, progress=None, done=0, total=0):
+    size = len(masses)
+    nominal = scenario.nominal
+    J13, m2, m3 = nominal.J13 * masses, nominal.m2 * masses, nominal.m3 * masses   # ManipulatorParameters.scaled
+    plant = Manipulator(LumpedParameters(J13=J13, radial_mass=m2 + 4.0 * m3, m3=m3, g=nominal.g),
+                        scenario.plant.disturbances)
+    X = np.empty((6, size))
+    X[:3], X[3:] = scenario.q0[:, None], scenario.dq0[:, None]
+    limit = np.asarray(limits.torque_limit, dtype=float)[:, None]
+    saturated = np.zeros(size, dtype=np.int64)
+    metrics = StreamingMetrics(size)
+    recorded = {name: np.empty((count, 3, size)) for name in ('q', 'dq', 'q_d', 'dq_d', 'ddq_d', 'tau')} \
+        if record else None
+    period_ns, substeps = scenario.period_ns, scenario.substeps
+    h = seconds(period_ns) / substeps
+    sample = scenario.trajectory.sample
+    for k in range(count):
+        t = seconds(k * period_ns)
+        q, dq = X[:3], X[3:]
+        q_d, dq_d, ddq_d = (v[:, None] for v in sample(t))
+        if len(groups) == 1:
+            torque = groups[0][1].torque(t, q, dq, q_d, dq_d, ddq_d)
+        else:
+            torque = np.empty((3, size))
+            for columns, controller in groups:
+                torque[:, columns] = controller.torque(t, q[:, columns], dq[:, columns], q_d, dq_d, ddq_d)
+        metrics.update(t, q_d - q, torque)
+        if record:
+            for name, value in zip(recorded, (q, dq, q_d, dq_d, ddq_d, torque)):
+                recorded[name][k] = value
+        if k < count - 1:
+            clamped = np.clip(torque, -limit, limit)
+            saturated += np.any(clamped != torque, axis=0)
+            X = _step(plant.joint_acceleration, X, clamped, t, h, substeps)
+        if progress is not None and k % 1000 == 0:
+            progress(done + size * k, total)
+    finite = np.all(np.isfinite(X), axis=0)
+    return metrics.result(scenario.period_ns), finite, saturated, recorded
+
+
+def _chunk_groups(scenario, controllers, keys, members) -> list:
+    """(columns, batched controller) for each run of equal (controller, mode) keys in ``members``."""
+    groups, first = [], 0
+    while first < len(members):
+        last = first
+        while last < len(members) and keys[members[last]] == keys[members[first]]:
+            last += 1
+        group = [controllers[i] for i in members[first:last]]
+        groups.append((slice(first, last), batch_controller(scenario, group)))
+        first = last
+    return groups
+
+
+def _worker_ready(pause: float) -> int:
+    """A pool worker's first task: this module is imported by then; the pause keeps the task off other workers."""
+    time.sleep(pause)
+    import os
+    return os.getpid()
+
+
+def run_batch(scenario, instances, record: bool = False, limits: SafetyLimits = SafetyLimits(),
+              chunk: int = DEFAULT_CHUNK, progress=None, workers: int = 1) -> BatchResult:
+    """Integrate every instance of ``instances`` (see ``Instance``, ``grid``, ``sample``) on ``scenario``.
+
+    ``record`` keeps every tick of every instance (memory (B, N+1, 3) x 6 floats: for small batches) and takes
+    the metrics from ``compute_metrics``; otherwise they are streamed. ``progress(instance_ticks_done, total)``
+    is called every 1000 ticks (with ``workers`` > 1: after each chunk). A non-finite state does not stop the
+    batch: that instance is ``finite`` False. ``workers`` > 1 integrates the chunks in that many processes
+    (spawned, then warmed up before the clock of ``wall_time`` starts); the results are the same.
+    """
+    instances = list(instances)
+    if not instances:
+        raise ValueError('a batch needs at least one instance')
+    for name, value in (('chunk', chunk), ('workers', workers)):
+        if isinstance(value, bool) or int(value) != value or value < 1:
+            raise ValueError(f'{name} must be a positive integer, got {value!r}')
+    default_scale = float(scenario.config['true_mass_scale'])
+    scales = np.array([default_scale if i.mass_scale is None else float(i.mass_scale) for i in instances])
+    if not (np.all(np.isfinite(scales)) and np.all(scales > 0)):
+        raise ValueError(f'mass scales must be positive finite numbers, got {scales[~(scales > 0)][:3].tolist()}')
+    controllers = _controllers(scenario, instances)
+    # integrate grouped by (controller, mode) so that a group's instances are contiguous columns
+    keys = [(c.name, c.values.get('mode', '')) for c in controllers]
+    order = sorted(range(len(instances)), key=lambda i: keys[i])
+    count = scenario.num_ticks + 1
+    size = len(instances)
+    chunk = min(int(chunk), -(-size // int(workers)))
+    jobs = []
+    for start in range(0, size, chunk):
+        members = order[start:start + chunk]
+        jobs.append((members, (scenario, scales[members], _chunk_groups(scenario, controllers, keys, members),
+                               limits, count, record)))
+    total = size * (count - 1)
+    if workers == 1:
+        started = time.perf_counter()
+        outputs = [_run_chunk(*job, progress, start * (count - 1), total)
+                   for start, (_, job) in zip(range(0, size, chunk), jobs)]
+        wall_time = time.perf_counter() - started
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+        with ProcessPoolExecutor(max_workers=int(workers), mp_context=multiprocessing.get_context('spawn')) as pool:
+            list(pool.map(_worker_ready, [0.2] * int(workers)))
+            started = time.perf_counter()
+            futures = [pool.submit(_run_chunk, *job, None, 0, total) for _, job in jobs]
+            outputs, done = [], 0
+            for (members, _), future in zip(jobs, futures):
+                outputs.append(future.result())
+                done += len(members) * (count - 1)
+                if progress is not None:
+                    progress(done, total)
+            wall_time = time.perf_counter() - started
+    metric_arrays, finite, saturated = {}, np.empty(size, bool), np.empty(size, np.int64)
+    records = {} if record else None
+    for (members, _), (arrays, chunk_finite, chunk_saturated, recorded) in zip(jobs, outputs):
+        for key, value in arrays.items():
+            metric_arrays.setdefault(key, np.empty(value.shape[:-1] + (size,)))[..., members] = value
+        finite[members], saturated[members] = chunk_finite, chunk_saturated
+        if record:
+            for name, value in recorded.items():
+                records.setdefault(name, np.empty((size, count, 3)))[members] = value.transpose(2, 0, 1)
+    time_axis = np.array([seconds(k * scenario.period_ns) for k in range(count)])
+    if record:
+        metrics = [compute_metrics(time_axis, records['q_d'][i] - records['q'][i], records['tau'][i])
+                   for i in range(size)]
+    else:
+        metrics = _metric_dicts(metric_arrays, size)
+    return BatchResult(instances=instances, mass_scales=scales, values=[dict(c.values) for c in controllers],
+                       time=time_axis, metrics=metrics, finite=finite, saturated=saturated,
+                       wall_time=wall_time, records=records)
+
+
+def format_sweep_table(rows: list) -> str:
+    """A plain-text table of a sweep, one line per instance (rows of ``BatchResult.rows``)."""
+    header = (f"{'mode':<11}{'k':>6}{'c':>7}{'mass':>8}  {'rms_error':>10}{'iae':>9}{'itae':>9}{'final':>10}"
+              f"{'settle_s':>9}{'peak_tau1':>10}{'torque_tv':>11}")
+    lines = [header, '-' * len(header)]
+
+    def number(value, spec):
+        return '-' if value is None else format(value, spec)
+    for row in rows:
+        peak = row['peak_torque'][0] if row['peak_torque'] else None
+        lines.append(f"{row['mode'] or row['controller']:<11}{number(row['k'], 'g'):>6}{number(row['c'], 'g'):>7}"
+                     f"{row['mass_scale']:>8.4g}  {number(row['rms_error'], '.5f'):>10}{number(row['iae'], '.4f'):>9}"
+                     f"{number(row['itae'], '.4f'):>9}{number(row['final_error_norm'], '.5f'):>10}"
+                     f"{number(row['settling_time'], '.3f'):>9}{number(peak, '.4g'):>10}"
+                     f"{number(row['torque_total_variation'], '.4g'):>11}"
+                     + ('' if row['finite'] else '  diverged'))
+    return '\n'.join(lines)
