@@ -22,6 +22,7 @@ from cyl_msgs_util.node_support import ConfigurationError
 
 VENV_BIN = Path(sys.executable).parent
 CASES = [('robust', {'mode': 'sign'}), ('robust', {'mode': 'linear'}), ('robust', {'mode': 'saturation'}),
+         ('robust', {'mode': 'linear', 'c': 10.0, 'k': 2.0}),       # derived constants (d) follow c
          ('pid', {}), ('fopid', {}), ('adaptive_optimal', {})]
 
 

@@ -15,7 +15,9 @@ from __future__ import annotations
 
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
+from rclpy.parameter import Parameter as RosParameter
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
@@ -43,9 +45,12 @@ class ControllerNode(Node):
             self, 'desired_tolerance', 0.01, 'oldest desired still used for a state without its own [s]',
             minimum=0.0, maximum=10.0))
         for name, cls in CONTROLLERS.items():
-            for parameter, default in cls.defaults(self.scenario).items():
-                spec = next(p for p in cls.parameters if p.name == parameter)
-                declare(self, f'{name}.{parameter}', default, spec.description, minimum=spec.minimum,
+            for spec in cls.parameters:
+                # a constant derived from the scenario (default None) is declared unset: it is derived from the
+                # scenario and the other constants (robust d follows c) unless it is given a value
+                default = RosParameter.Type.DOUBLE if spec.default is None else spec.default
+                description = spec.description + (' (unset: derived)' if spec.default is None else '')
+                declare(self, f'{name}.{spec.name}', default, description, minimum=spec.minimum,
                         maximum=spec.maximum, choices=spec.choices)
         try:
             self.switch = BumplessSwitch(self.build(self.controller_name, {}), handover)
@@ -61,11 +66,19 @@ class ControllerNode(Node):
         self.add_on_set_parameters_callback(self.on_set_parameters)
 
     def build(self, name: str, changes: dict):
-        """A controller ``name`` from its declared parameters with ``changes`` (``<name>.<param>``: value)."""
+        """A controller ``name`` from its declared parameters with ``changes`` (``<name>.<param>``: value); unset
+        parameters take the controller's scenario-derived defaults."""
         cls = controller_class(name)
-        values = {p.name: changes.get(f'{name}.{p.name}', self.get_parameter(f'{name}.{p.name}').value)
+        values = {p.name: changes.get(f'{name}.{p.name}', self.parameter_value(f'{name}.{p.name}'))
                   for p in cls.parameters}
-        return cls.from_scenario(self.scenario, **values)
+        return cls.from_scenario(self.scenario, **{key: value for key, value in values.items() if value is not None})
+
+    def parameter_value(self, name: str):
+        """The parameter's value, None while it is unset."""
+        try:
+            return self.get_parameter(name).value
+        except ParameterUninitializedException:
+            return None
 
     def on_set_parameters(self, parameters) -> SetParametersResult:
         changes = {p.name: p.value for p in parameters}
