@@ -158,3 +158,16 @@ def test_parameter_files_hold_the_paper_setup_and_every_parameter_is_described(p
                 if name != 'use_sim_time':
                     assert node.describe_parameter(name).description, name
             node.destroy_node()
+
+
+@pytest.mark.parametrize('package, executable, parameter', [
+    ('cyl_sim', 'plant', 'safe_action'), ('cyl_sim', 'trajectory', 'window'),
+    ('cyl_control', 'pid_controller', 'pid.kp'), ('cyl_msgs_util', 'recorder', 'compression')])
+def test_help_lists_the_parameters_with_descriptions(tmp_path, ros_domain, package, executable, parameter):
+    result = subprocess.run([str(VENV_BIN / 'ros2'), 'run', package, executable, '--help'], cwd=tmp_path,
+                            capture_output=True, text=True, timeout=60)
+    assert result.returncode == 0, result.stderr
+    lines = result.stdout.splitlines()
+    (index,) = [i for i, line in enumerate(lines) if line.startswith(f'  {parameter} = ')]
+    assert lines[index + 1].strip()                    # its description
+    assert list(tmp_path.iterdir()) == []              # nothing left behind (no bag from the recorder)

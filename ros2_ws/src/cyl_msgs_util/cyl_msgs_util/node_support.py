@@ -7,10 +7,13 @@ is the ``scenario`` parameter (paper, nominal or a YAML file) with every scenari
 from __future__ import annotations
 
 import array
+import contextlib
 import math
 import sys
+import tempfile
 
 import rclpy
+import rclpy.context
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.parameter import Parameter as RosParameter
@@ -77,8 +80,43 @@ def declare_scenario(node):
         raise ConfigurationError(str(error)) from None
 
 
+def print_help(node_class, args) -> None:
+    """``--help`` of a node executable: its module's description and every declared parameter with its
+    description and value (the node is built, with the given --ros-args, in a private context and a temporary
+    working directory, so that nothing it creates by default, such as a recorder's bag, is left behind)."""
+    module = sys.modules.get(node_class.__module__)
+    print((getattr(module, '__doc__', None) or node_class.__doc__ or '').strip() + '\n')
+    context = rclpy.context.Context()
+    rclpy.init(args=[a for a in args if a not in ('-h', '--help')], context=context, domain_id=0)
+    with tempfile.TemporaryDirectory() as scratch, contextlib.chdir(scratch):
+        _print_parameters(node_class, context)
+
+
+def _print_parameters(node_class, context) -> None:
+    try:
+        node = node_class(context=context)
+        print('parameters (set with --ros-args -p NAME:=VALUE or --params-file FILE):')
+        for name in sorted(node._parameters):
+            value = node._parameters[name].value
+            description = node.describe_parameter(name).description
+            print(f'  {name} = {value!r}\n      {description}')
+        node.destroy_node()
+    finally:
+        context.try_shutdown()
+
+
 def run_node(node_class, args=None) -> int:
-    """``main`` of a node executable: init, build, spin on an EventsExecutor until done or Ctrl-C; exit status."""
+    """``main`` of a node executable: init, build, spin on an EventsExecutor until done or Ctrl-C; exit status.
+
+    ``-h`` / ``--help`` (before ``--ros-args``) prints the node's description and parameters instead."""
+    argv = sys.argv[1:] if args is None else list(args)
+    if {'-h', '--help'} & set(argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv):
+        try:
+            print_help(node_class, argv)
+        except ConfigurationError as error:
+            print(f'{node_class.__name__}: error: {error}', file=sys.stderr)
+            return EXIT_CONFIG_ERROR
+        return 0
     rclpy.init(args=args)
     node = None
     try:

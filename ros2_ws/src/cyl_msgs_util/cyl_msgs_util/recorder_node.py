@@ -183,8 +183,8 @@ def main(args=None):
 
     Exit status 2 for a configuration error (unwritable ``output``), 1 after a write error.
     """
-    def recorder():
-        node = RecorderNode()
+    def recorder(**node_options):
+        node = RecorderNode(**node_options)
 
         def stop(signum, frame):
             # Only flag the end: run_node's spin loop sees it within 0.1 s and destroys the node, which closes
