@@ -101,37 +101,44 @@ def directory_bytes(path: Path) -> int:
 
 # ------------------------------------------------------------------------------------------------- offline
 
+class SolveIvpPlant:
+    """The scenario's plant integrated by scipy's solve_ivp (RK45) over each zero-order-hold period, the
+    straightforward way: one solve_ivp call per tick; ``Plant``'s interface, for ``run_offline(plant=...)``."""
+
+    def __init__(self, scenario, rtol=1e-8, atol=1e-6):
+        self.scenario, self.rtol, self.atol = scenario, rtol, atol
+        self.state = np.concatenate((scenario.q0, scenario.dq0))
+        self.tick = 0
+
+    @property
+    def time_ns(self):
+        return self.tick * self.scenario.period_ns
+
+    @property
+    def q(self):
+        return self.state[:3].copy()
+
+    @property
+    def dq(self):
+        return self.state[3:].copy()
+
+    def step(self, tau):
+        from scipy.integrate import solve_ivp
+
+        from cyl_sim.integrator import seconds
+        acceleration = self.scenario.plant.joint_acceleration
+
+        def derivative(t, x):
+            return np.concatenate((x[3:], acceleration(t, *x, *tau)))
+        span = (seconds(self.time_ns), seconds(self.time_ns + self.scenario.period_ns))
+        self.state = solve_ivp(derivative, span, self.state, method='RK45', rtol=self.rtol, atol=self.atol).y[:, -1]
+        self.tick += 1
+
+
 def solve_ivp_closed_loop(scenario, controller, rtol=1e-8, atol=1e-6):
-    """The offline engine's tick sequence with the plant integrated by scipy's solve_ivp (RK45) over each
-    zero-order-hold period, the straightforward way: one solve_ivp call per tick."""
-    from scipy.integrate import solve_ivp
-
-    from cyl_control.engine import RunRecord
-    from cyl_sim.integrator import seconds
-    from cyl_sim.safety import CommandGate, SafetyLimits
-    gate = CommandGate(SafetyLimits())
-    acceleration = scenario.plant.joint_acceleration
-    controller.reset()
-    count = scenario.num_ticks + 1
-    samples = {name: np.empty((count, 3)) for name in ('q', 'dq', 'q_d', 'dq_d', 'ddq_d', 'tau')}
-    time_axis = np.empty(count)
-    x = np.concatenate((scenario.q0, scenario.dq0))
-    for k in range(count):
-        t = seconds(k * scenario.period_ns)
-        q, dq = x[:3].copy(), x[3:].copy()
-        q_d, dq_d, ddq_d = scenario.trajectory.sample(t)
-        tau = controller.compute(t, q, dq, q_d, dq_d, ddq_d)
-        time_axis[k] = t
-        for name, value in zip(samples, (q, dq, q_d, dq_d, ddq_d, tau)):
-            samples[name][k] = value
-        if k < count - 1:
-            u = gate.clamp(tau)
-
-            def derivative(t, x, u=u):
-                return np.concatenate((x[3:], acceleration(t, *x, *u)))
-            x = solve_ivp(derivative, (t, seconds((k + 1) * scenario.period_ns)), x, method='RK45',
-                          rtol=rtol, atol=atol).y[:, -1]
-    return RunRecord(time=time_axis, **samples)
+    """The offline engine's tick sequence with the plant integrated by ``SolveIvpPlant``."""
+    from cyl_control.engine import run_offline
+    return run_offline(scenario, controller, plant=SolveIvpPlant(scenario, rtol, atol))
 
 
 def bench_offline(args, results, samples):

@@ -38,12 +38,14 @@ class RunRecord:
         return compute_metrics(self.time, self.error, self.tau)
 
 
-def run_offline(scenario, controller, progress=None, limits: SafetyLimits = SafetyLimits()) -> RunRecord:
+def run_offline(scenario, controller, progress=None, limits: SafetyLimits = SafetyLimits(), plant=None) -> RunRecord:
     """Simulate ``scenario`` under ``controller``; ``progress(k, N)`` is called every 1000 ticks if given.
 
     ``tau`` in the record is the torque the controller commanded; the plant receives it clamped to ``limits``.
+    ``plant``: another integrator of the scenario's plant with ``Plant``'s ``time_ns``, ``q``, ``dq`` and
+    ``step(tau)`` (a reference integrator, say); default ``scenario.make_plant()``.
     """
-    plant = scenario.make_plant()
+    plant = scenario.make_plant() if plant is None else plant
     gate = CommandGate(limits)
     controller.reset()
     count = scenario.num_ticks + 1
