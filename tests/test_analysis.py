@@ -174,7 +174,8 @@ def test_analyze_bags_rows(paper_runs, period_ns, sign_bag, tmp_path):
     pid_bag = write_run_bag(tmp_path / 'pid_run', pid_record, period_ns)
     rows = analyze_bags([sign_bag[1], pid_bag])
     assert [(row['name'], row['bag']) for row in rows] == [('robust_sign', str(sign_bag[1])), ('pid_run', str(pid_bag))]
-    assert rows[1] == {'name': 'pid_run', 'bag': str(pid_bag)} | pid_record.metrics()
+    assert rows[1] == (dict.fromkeys(analysis.DESCRIPTION_KEYS) | {'name': 'pid_run', 'bag': str(pid_bag)}
+                       | pid_record.metrics())      # a bag without custom_data does not say what the run was
 
 
 def test_analysis_and_report_need_no_ros(sign_bag):

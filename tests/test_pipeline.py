@@ -44,8 +44,8 @@ def test_paper_job_writes_bags_figures_metrics_and_report(tmp_path, ros_domain, 
     bags = [str(out / run['bag']) for run in data['runs'][-2:]]
     assert main(['analyze', *bags, '--out', str(analysis)]) == 0
     rows = json.loads((analysis / 'metrics.json').read_text())['runs']
-    for row, expected in zip(rows, data['runs'][-2:]):
-        assert row['name'] == expected['name'] and row['rms_error'] == expected['rms_error']
+    for row, expected in zip(rows, data['runs'][-2:]):     # the bags say what each run was
+        assert {k: v for k, v in row.items() if k != 'bag'} == {k: v for k, v in expected.items() if k != 'bag'}
     assert len(list(analysis.glob('*.png'))) == 6
 
 

@@ -13,10 +13,12 @@ windows of 200 points): rosbags 0.28 s, rclpy.serialization 0.35 s, mcap_ros2 0.
 from __future__ import annotations
 
 import functools
+import json
 import warnings
 from pathlib import Path
 
 import numpy as np
+import yaml
 from rosbags.typesys import Stores, get_typestore
 
 from cyl_msgs_util import interface
@@ -171,6 +173,32 @@ def run_name(path) -> str:
     return path.name if path.is_dir() else path.stem
 
 
+#: The run-describing fields of a metrics row (experiments.RunSpec.describe), None when a bag does not say.
+DESCRIPTION_KEYS = ('controller', 'mode', 'k', 'c', 'scenario', 'uncertain')
+
+
+def run_description(path) -> dict:
+    """What the run was, from a bag directory's ``metadata.yaml`` custom_data (JSON values, as
+    ``pipeline.run_spec_recorded`` writes them); {} for a lone ``.mcap`` or a bag without it."""
+    metadata = Path(path) / 'metadata.yaml'
+    if not metadata.is_file():
+        return {}
+    info = yaml.safe_load(metadata.read_text()).get('rosbag2_bagfile_information', {})
+    custom = info.get('custom_data') or {}
+    try:
+        return {key: json.loads(value) for key, value in custom.items()}
+    except (TypeError, ValueError):
+        return {}
+
+
+def analyze_bag(path):
+    """(record, metrics row) of one bag: the row has DESCRIPTION_KEYS (from the bag, else None), name, bag and
+    the metrics."""
+    record = record_from_bag(path)
+    row = dict.fromkeys(DESCRIPTION_KEYS) | run_description(path) | {'name': run_name(path), 'bag': str(path)}
+    return record, row | record.metrics()
+
+
 def analyze_bags(paths) -> list[dict]:
-    """One metrics row per bag: ``{'name': run_name, 'bag': path} | record.metrics()``."""
-    return [{'name': run_name(path), 'bag': str(path)} | record_from_bag(path).metrics() for path in paths]
+    """One metrics row per bag (``analyze_bag``)."""
+    return [analyze_bag(path)[1] for path in paths]

@@ -145,16 +145,15 @@ def _paper(args) -> int:
 
 
 def _analyze(args) -> int:
-    from .analysis import record_from_bag, run_name
+    from .analysis import analyze_bag
     from .report import run_figures
     rows = []
     for bag in args.bags:
         if not bag.exists():
             raise ValueError(f'no bag at {bag}')
-        record = record_from_bag(bag)
-        rows.append(dict.fromkeys(('controller', 'mode', 'k', 'c', 'scenario', 'uncertain'))
-                    | {'name': run_name(bag), 'bag': str(bag)} | record.metrics())
-        run_figures(record, args.out, run_name(bag))
+        record, row = analyze_bag(bag)
+        rows.append(row)
+        run_figures(record, args.out, row['name'])
     print(format_table(rows))
     print(f'wrote {write_metrics(args.out, {}, rows)} and {3 * len(rows)} plots')
     return 0

@@ -6,6 +6,7 @@
 """
 from __future__ import annotations
 
+import json
 import sys
 import time
 from pathlib import Path
@@ -20,21 +21,27 @@ from .graph import Graph
 from .report import paper_figures, write_report
 
 
-def recorder_factory(bag: Path, compression: str = 'zstd'):
-    """An ``extra_nodes`` entry for ``Graph``: a recorder writing ``bag``."""
+def recorder_factory(bag: Path, compression: str = 'zstd', custom_data: dict | None = None):
+    """An ``extra_nodes`` entry for ``Graph``: a recorder writing ``bag`` (``custom_data`` into its metadata)."""
+    pairs = [f'{key}={value}' for key, value in (custom_data or {}).items()] or ['']
+
     def make(context):
-        return RecorderNode(context=context, parameter_overrides=[Parameter('output', value=str(bag)),
-                                                                 Parameter('compression', value=compression)])
+        return RecorderNode(context=context, parameter_overrides=[
+            Parameter('output', value=str(bag)), Parameter('compression', value=compression),
+            Parameter('custom_data', value=pairs)])
     return make
 
 
 def run_spec_recorded(spec, bag: Path, scenario_overrides: dict | None = None, progress=None):
-    """(record read back from ``bag``, metrics row) of ``spec`` run through the graph with the recorder."""
+    """(record read back from ``bag``, metrics row) of ``spec`` run through the graph with the recorder; the
+    run's description (``RunSpec.describe``) goes into the bag's custom_data as JSON values."""
     scenario, controller = spec.build(scenario_overrides)
-    with Graph(scenario, spec.controller, spec.overrides, extra_nodes=[recorder_factory(bag)], collect=False) as graph:
+    description = spec.describe(controller, scenario)
+    recorder = recorder_factory(bag, custom_data={key: json.dumps(value) for key, value in description.items()})
+    with Graph(scenario, spec.controller, spec.overrides, extra_nodes=[recorder], collect=False) as graph:
         graph.run(progress=progress)
     record = record_from_bag(bag)
-    return record, spec.describe(controller, scenario) | {'bag': str(bag)} | record.metrics()
+    return record, description | {'bag': str(bag)} | record.metrics()
 
 
 def _say(text: str) -> None:

@@ -136,7 +136,11 @@ class BagWriter:
     readers fail without message indexes).
     """
 
-    def __init__(self, path, compression: str = 'zstd', chunk_size: int = DEFAULT_CHUNK_SIZE):
+    def __init__(self, path, compression: str = 'zstd', chunk_size: int = DEFAULT_CHUNK_SIZE,
+                 custom_data: dict | None = None):
+        """``custom_data``: string pairs kept in the bag metadata's ``custom_data`` (rosbag2's
+        ``--custom-data KEY=VALUE``), e.g. what the run was."""
+        self.custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()} or None
         if compression not in _COMPRESSIONS:
             raise ValueError(
                 f'compression must be one of {sorted(_COMPRESSIONS)}, not {compression!r}')
@@ -284,7 +288,7 @@ class BagWriter:
                 'duration': {'nanoseconds': duration_ns},
                 'message_count': message_count,
             }],
-            'custom_data': None,
+            'custom_data': self.custom_data,
             'ros_distro': ROS_DISTRO,
         }
 

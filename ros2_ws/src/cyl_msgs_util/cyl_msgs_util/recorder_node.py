@@ -92,11 +92,18 @@ class RecorderNode(Node):
         chunk_size = declare(self, 'chunk_size', DEFAULT_CHUNK_SIZE,
                              'uncompressed MCAP chunk size [bytes]; a killed recorder loses the open chunk',
                              minimum=1, integer=True, read_only=True)
+        custom = declare(self, 'custom_data', [''], 'KEY=VALUE pairs stored in the bag metadata (custom_data)',
+                         read_only=True)
+        try:
+            custom_data = dict(pair.split('=', 1) for pair in custom if pair)
+        except ValueError:
+            raise ConfigurationError(f'parameter custom_data: entries must be KEY=VALUE, got {custom!r}') from None
         topics = list(dict.fromkeys(self.resolve_topic_name(topic) for topic in requested if topic))
         if not topics:
             raise ConfigurationError('parameter topics: no topic to record')
         try:
-            self.writer = BagWriter(self.output, compression=compression, chunk_size=chunk_size)
+            self.writer = BagWriter(self.output, compression=compression, chunk_size=chunk_size,
+                                    custom_data=custom_data)
         except OSError as error:
             raise ConfigurationError(f'parameter output: cannot record to {error.filename or self.output}: '
                                      f'{error.strerror or error}') from None
