@@ -154,7 +154,7 @@ def test_parameter_files_hold_the_paper_setup_and_every_parameter_is_described(p
         assert nodes[0].scenario.config == paper.config
         assert nodes[1].switch.active.values == make_controller('robust', paper).values
         for node in nodes:
-            for name in node._parameters:
+            for name in node.get_parameters_by_prefix(''):
                 if name != 'use_sim_time':
                     assert node.describe_parameter(name).description, name
             node.destroy_node()

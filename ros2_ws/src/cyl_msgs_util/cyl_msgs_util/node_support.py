@@ -96,10 +96,9 @@ def _print_parameters(node_class, context) -> None:
     try:
         node = node_class(context=context)
         print('parameters (set with --ros-args -p NAME:=VALUE or --params-file FILE):')
-        for name in sorted(node._parameters):
-            value = node._parameters[name].value
+        for name, parameter in sorted(node.get_parameters_by_prefix('').items()):
             description = node.describe_parameter(name).description
-            print(f'  {name} = {value!r}\n      {description}')
+            print(f'  {name} = {parameter.value!r}\n      {description}')
         node.destroy_node()
     finally:
         context.try_shutdown()
