@@ -77,6 +77,19 @@ def ros2(prefix, *args):
     return run([prefix / 'bin' / 'ros2', *args], env=clean_env(AMENT_PREFIX_PATH=str(prefix)))
 
 
+
+def assert_ament_layout(prefix: Path, package: str) -> list:
+    """Assert ``prefix`` holds ``package`` as an ament prefix does (index marker, package.xml, config files,
+    an executable ``lib/<package>/<exe>`` per console script); returns those executables."""
+    assert (prefix / INDEX / package).is_file()
+    assert (prefix / 'share' / package / 'package.xml').is_file()
+    for yaml in (SRC / package / 'config').glob('*.yaml'):
+        assert (prefix / 'share' / package / 'config' / yaml.name).is_file(), yaml
+    launchers = [prefix / 'lib' / package / exe for exe in console_scripts(package)]
+    for launcher in launchers:
+        assert launcher.is_file() and os.access(launcher, os.X_OK), launcher
+    return launchers
+
 def test_shim_covers_every_package():
     assert sorted(SHIM_PACKAGES) == PACKAGES
 
@@ -86,13 +99,7 @@ def test_shim_launchers_resolve_like_ros2run(shim_prefix, monkeypatch):
     for package in PACKAGES:
         prefix = Path(get_package_prefix(package))
         assert prefix == shim_prefix
-        assert (prefix / INDEX / package).is_file()
-        assert (prefix / 'share' / package / 'package.xml').is_file()
-        for yaml in (SRC / package / 'config').glob('*.yaml'):
-            assert (prefix / 'share' / package / 'config' / yaml.name).is_file(), yaml
-        for exe in console_scripts(package):
-            launcher = prefix / 'lib' / package / exe
-            assert launcher.is_file() and os.access(launcher, os.X_OK), launcher
+        for launcher in assert_ament_layout(prefix, package):
             assert launcher.read_text().startswith(f'#!{sys.executable}\n')
 
 
@@ -206,14 +213,7 @@ def colcon_install(tmp_path_factory):
 @pytest.mark.timeout(180)
 def test_colcon_install_layout(colcon_install):
     for package in PACKAGES:
-        base = colcon_install / package
-        assert (base / INDEX / package).is_file()
-        assert (base / 'share' / package / 'package.xml').is_file()
-        for yaml in (SRC / package / 'config').glob('*.yaml'):
-            assert (base / 'share' / package / 'config' / yaml.name).is_file(), yaml
-        for exe in console_scripts(package):
-            launcher = base / 'lib' / package / exe
-            assert launcher.is_file() and os.access(launcher, os.X_OK), launcher
+        assert_ament_layout(colcon_install / package, package)
 
 
 @pytest.mark.timeout(180)
