@@ -331,11 +331,16 @@ def _holds(condition: bool) -> str:
     return 'holds' if condition else 'does not hold'
 
 
+def _tracks_better(claim: str, better: tuple, worse: tuple) -> str:
+    """'<claim>. Measured rms ‖e‖ a (label a) vs b (label b): holds' for ``better`` and ``worse`` = (row, label)."""
+    (good, good_label), (bad, bad_label) = better, worse
+    return (f"{claim}. Measured rms ‖e‖ {_number(good['rms_error'])} ({good_label}) vs "
+            f"{_number(bad['rms_error'])} ({bad_label}): {_holds(good['rms_error'] < bad['rms_error'])}.")
+
+
 def _sign_tracks_better(by_name):
-    sign, smooth = by_name['robust_sign'], by_name['robust_linear']
-    return (f"Figs. 1 and 3: the sign mode u_r tracks better than u_rs. Measured rms ‖e‖ "
-            f"{_number(sign['rms_error'])} (sign) vs {_number(smooth['rms_error'])} (u_rs): "
-            f"{_holds(sign['rms_error'] < smooth['rms_error'])}.")
+    return _tracks_better('Figs. 1 and 3: the sign mode u_r tracks better than u_rs',
+                          (by_name['robust_sign'], 'sign'), (by_name['robust_linear'], 'u_rs'))
 
 
 def _sign_chatters(by_name):
@@ -346,29 +351,30 @@ def _sign_chatters(by_name):
             f"{ratio:.3g} times larger: {_holds(ratio >= CHATTER_RATIO)} (far larger taken as ≥ {CHATTER_RATIO:g}x).")
 
 
+def _over_gains(by_name, value):
+    """``value(row)`` of the uncertain-k runs in order of k, and the values listed as 'k = 0.5: ..., k = 1: ...'."""
+    values = [value(by_name[name]) for name in UNCERTAIN_GAIN_RUNS]
+    listed = ', '.join(f'{run_label(name)}: {_number(v)}' for name, v in zip(UNCERTAIN_GAIN_RUNS, values))
+    return values, listed
+
+
 def _larger_k_tracks_better(by_name):
-    names = UNCERTAIN_GAIN_RUNS
-    values = [by_name[name]['rms_error'] for name in names]
+    values, listed = _over_gains(by_name, lambda row: row['rms_error'])
     decreasing = all(later < earlier for earlier, later in zip(values, values[1:]))
-    listed = ', '.join(f'{run_label(name)}: {_number(value)}' for name, value in zip(names, values))
     return (f'Figs. 7-8: with uncertainty, a larger k tracks better. Measured rms ‖e‖ {listed}: '
             f'{_holds(decreasing)}.')
 
 
 def _larger_k_larger_torque(by_name):
-    names = UNCERTAIN_GAIN_RUNS
-    peaks = [max(by_name[name]['peak_torque']) for name in names]
+    peaks, listed = _over_gains(by_name, lambda row: max(row['peak_torque']))
     increasing = all(later > earlier for earlier, later in zip(peaks, peaks[1:]))
-    listed = ', '.join(f'{run_label(name)}: {_number(peak)}' for name, peak in zip(names, peaks))
     return (f'Fig. 7: a very large k asks for large torques at the start. Measured largest peak torque (any joint, '
             f'whole run) {listed}. It grows with k: {_holds(increasing)}.')
 
 
 def _larger_c_improves(by_name):
-    c15, c10 = by_name['robust'], by_name['uncertain_k1']
-    return (f"Simulation section: c = 15 improves the error over c = 10 (k = 1, with uncertainty). "
-            f"Measured rms ‖e‖ {_number(c15['rms_error'])} (c = 15) vs {_number(c10['rms_error'])} (c = 10): "
-            f"{_holds(c15['rms_error'] < c10['rms_error'])}.")
+    return _tracks_better('Simulation section: c = 15 improves the error over c = 10 (k = 1, with uncertainty)',
+                          (by_name['robust'], 'c = 15'), (by_name['uncertain_k1'], 'c = 10'))
 
 
 def _robust_beats_baselines(by_name):
