@@ -1,4 +1,12 @@
-"""Shared fixtures: scenarios, and an excited disturbance-free scenario for parameter estimation."""
+"""Shared fixtures: scenarios, an excited disturbance-free scenario, DDS domains, node executables."""
+import itertools
+import os
+import random
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
 import pytest
 
 from cyl_sim.scenario import load_scenario
@@ -31,11 +39,15 @@ def excited():
     return load_scenario(scenario.config | {'initial': {'q': q.tolist(), 'dq': dq.tolist()}})
 
 
+# Domains 1-101 keep Fast DDS's ports (7400 + 250 d + ...) below Linux's ephemeral range; each test of a
+# session takes the next one, from a random start, so no two tests of a run (or a killed one's leftovers) meet.
+DOMAINS = itertools.count(random.Random().randrange(101))
+
+
 @pytest.fixture
 def ros_domain(monkeypatch):
     """A DDS domain of this test's own (also exported for subprocesses), discovery kept on localhost."""
-    import random
-    domain = random.Random().randrange(30, 230)
+    domain = 1 + next(DOMAINS) % 101
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     return domain
@@ -44,3 +56,30 @@ def ros_domain(monkeypatch):
 def short(scenario, duration):
     """``scenario`` cut to ``duration`` seconds."""
     return load_scenario(scenario.config | {'duration': duration})
+
+
+VENV_BIN = Path(sys.executable).parent
+
+
+class NodeProcess:
+    """A node executable started through ``ros2 run``; its output goes to a file (a pipe nobody reads can fill
+    and stall the node), read back by :meth:`output` for failure messages."""
+
+    def __init__(self, log_dir: Path, package: str, executable: str, *arguments: str):
+        self.log = Path(log_dir) / f'{executable}-{os.urandom(3).hex()}.log'
+        with open(self.log, 'w') as stream:
+            self.process = subprocess.Popen([str(VENV_BIN / 'ros2'), 'run', package, executable, *arguments],
+                                            stdout=stream, stderr=subprocess.STDOUT, text=True)
+
+    def output(self) -> str:
+        return f'--- {self.log.name}\n{self.log.read_text()}'
+
+    def stop(self, timeout: float = 10.0) -> None:
+        """SIGINT, then SIGKILL if it has not ended within ``timeout`` s."""
+        if self.process.poll() is None:
+            self.process.send_signal(signal.SIGINT)
+        try:
+            self.process.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            self.process.kill()
+            self.process.wait()

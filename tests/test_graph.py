@@ -1,6 +1,4 @@
 """The ROS 2 graph: lockstep equals the offline engine, run-time switching, parameter refusal, processes."""
-import os
-import signal
 import subprocess
 import sys
 import time
@@ -12,7 +10,7 @@ import rclpy
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from conftest import short
+from conftest import NodeProcess, short
 from cyl_control.controller_node import ControllerNode
 from cyl_control.controllers import make_controller
 from cyl_control.engine import run_offline
@@ -88,16 +86,11 @@ def test_invalid_startup_parameter_is_a_configuration_error(ros_domain):
             ControllerNode('pid', context=context, parameter_overrides=[Parameter('duration', value=-1.0)])
 
 
-def ros2_run(package, executable, *arguments):
-    return subprocess.Popen([str(VENV_BIN / 'ros2'), 'run', package, executable, *arguments],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
-
-
 def test_executables_exchange_states_and_commands_across_processes(tmp_path, ros_domain):
     params = tmp_path / 'params.yaml'
     params.write_text('/**:\n  ros__parameters:\n    duration: 1.0\n')
     args = ['--ros-args', '--params-file', str(params)]
-    processes = {name: ros2_run(package, name, *args) for package, name in
+    processes = {name: NodeProcess(tmp_path, package, name, *args) for package, name in
                  [('cyl_control', 'robust_controller'), ('cyl_sim', 'trajectory')]}
     counts = {qos.JOINT_STATES: set(), qos.JOINT_COMMANDS: set()}
     try:
@@ -107,34 +100,33 @@ def test_executables_exchange_states_and_commands_across_processes(tmp_path, ros
                 msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec), qos.CONTROL_QOS) for topic in counts]
             executor = rclpy.executors.SingleThreadedExecutor(context=context)
             executor.add_node(node)
+            deadline = time.monotonic() + 60
             while subscriptions[1].get_publisher_count() == 0:       # the controller process is up
+                assert time.monotonic() < deadline, processes['robust_controller'].output()
                 executor.spin_once(timeout_sec=0.05)
             # the plant starts once the controller and this observer listen to it
-            processes['plant'] = ros2_run('cyl_sim', 'plant', *args, '-p', 'wait_for_subscribers:=2')
+            plant = processes['plant'] = NodeProcess(tmp_path, 'cyl_sim', 'plant', *args,
+                                                     '-p', 'wait_for_subscribers:=2')
             deadline = time.monotonic() + 60
-            while processes['plant'].poll() is None and time.monotonic() < deadline:
+            while plant.process.poll() is None and time.monotonic() < deadline:
                 executor.spin_once(timeout_sec=0.05)
             for _ in range(20):
                 executor.spin_once(timeout_sec=0.01)
             node.destroy_node()
-        assert processes['plant'].wait(timeout=10) == 0, processes['plant'].stdout.read()
-        assert len(counts[qos.JOINT_STATES]) == 1001 and len(counts[qos.JOINT_COMMANDS]) >= 1000
+        logs = ''.join(process.output() for process in processes.values())
+        assert plant.process.poll() == 0, f'{len(counts[qos.JOINT_STATES])} states seen\n{logs}'
+        assert len(counts[qos.JOINT_STATES]) == 1001 and len(counts[qos.JOINT_COMMANDS]) >= 1000, logs
         assert max(counts[qos.JOINT_STATES]) == 1_000_000_000    # the run reached its last tick, t = 1 s
     finally:
         for process in processes.values():
-            if process.poll() is None:
-                process.send_signal(signal.SIGINT)
-        for process in processes.values():
-            try:
-                process.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                process.kill()
+            process.stop()
 
 
-def test_bad_parameter_on_the_command_line_exits_2(ros_domain):
-    process = ros2_run('cyl_control', 'robust_controller', '--ros-args', '-p', 'robust.k:=-1.0')
-    output, _ = process.communicate(timeout=30)
-    assert process.returncode == 2, output
+def test_bad_parameter_on_the_command_line_exits_2(ros_domain, tmp_path):
+    node = NodeProcess(tmp_path, 'cyl_control', 'robust_controller', '--ros-args', '-p', 'robust.k:=-1.0')
+    node.process.wait(timeout=30)
+    output = node.log.read_text()
+    assert node.process.returncode == 2, output
     assert 'robust.k' in output and 'Traceback' not in output
 
 

@@ -8,7 +8,7 @@ from cyl_control.cli import main
 from cyl_control.controllers import make_controller
 from cyl_control.engine import run_offline
 from cyl_control.experiments import PAPER_SERIES, RunSpec
-from cyl_control.pipeline import paper, run_spec_recorded
+from cyl_control.pipeline import run_spec_recorded
 from cyl_msgs_util.bag_reader import bag_info
 
 

@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
+from conftest import NodeProcess
 from cyl_control.controller_node import ControllerNode
 from cyl_control.graph import isolated_context
 from cyl_msgs_util import qos
@@ -163,11 +164,6 @@ def test_controller_uses_a_recent_desired_but_not_an_old_one(context):
     node.destroy_node()
 
 
-def ros2_run(package, executable, *arguments):
-    return subprocess.Popen([str(VENV_BIN / 'ros2'), 'run', package, executable, *arguments],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-
-
 def stamp_ns(msg):
     return msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
 
@@ -176,7 +172,8 @@ def test_watchdog_acts_within_its_timeout_when_the_controller_is_killed_and_trac
     params = tmp_path / 'params.yaml'
     params.write_text('/**:\n  ros__parameters:\n    duration: 8.0\n')
     args = ['--ros-args', '--params-file', str(params)]
-    processes = [ros2_run('cyl_sim', 'trajectory', *args), ros2_run('cyl_control', 'robust_controller', *args)]
+    processes = [NodeProcess(tmp_path, 'cyl_sim', 'trajectory', *args),
+                 NodeProcess(tmp_path, 'cyl_control', 'robust_controller', *args)]
     states, commands, diagnostics = [], [], []
     try:
         with isolated_context(ros_domain) as context:
@@ -191,20 +188,18 @@ def test_watchdog_acts_within_its_timeout_when_the_controller_is_killed_and_trac
             def spin_until(condition, timeout=30.0):
                 deadline = time.monotonic() + timeout
                 while not condition():
-                    assert time.monotonic() < deadline, 'timed out'
+                    assert time.monotonic() < deadline, ''.join(process.output() for process in processes)
                     executor.spin_once(timeout_sec=0.01)
 
             spin_until(lambda: command_subscription.get_publisher_count() > 0)
             # wide workspace box: the run must survive the outage under zero torque
-            plant = subprocess.Popen(
-                [str(VENV_BIN / 'ros2'), 'run', 'cyl_sim', 'plant', *args, '-p', 'mode:=free_running',
-                 '-p', 'wait_for_subscribers:=2', '-p', 'command_timeout:=0.05',
-                 '-p', 'radial_range:=[-50.0, 50.0]', '-p', 'vertical_range:=[-50.0, 50.0]'],
-                stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+            plant = NodeProcess(tmp_path, 'cyl_sim', 'plant', *args, '-p', 'mode:=free_running',
+                                '-p', 'wait_for_subscribers:=2', '-p', 'command_timeout:=0.05',
+                                '-p', 'radial_range:=[-50.0, 50.0]', '-p', 'vertical_range:=[-50.0, 50.0]')
             processes.append(plant)
             spin_until(lambda: states and stamp_ns(states[-1]) >= 1_500_000_000)
-            processes[1].send_signal(signal.SIGKILL)
-            processes[1].wait()
+            processes[1].process.send_signal(signal.SIGKILL)
+            processes[1].process.wait()
             killed_ns = stamp_ns(states[-1])
 
             def watchdog_reports():
@@ -212,17 +207,15 @@ def test_watchdog_acts_within_its_timeout_when_the_controller_is_killed_and_trac
                         for status in array.status if status.message == 'watchdog: no valid command, zero torque'
                         and int(dict((v.key, v.value) for v in status.values)['time_ns']) > killed_ns]
             spin_until(watchdog_reports)
-            processes[1] = ros2_run('cyl_control', 'robust_controller', *args)
-            spin_until(lambda: plant.poll() is not None, timeout=60)
+            processes[1] = NodeProcess(tmp_path, 'cyl_control', 'robust_controller', *args)
+            spin_until(lambda: plant.process.poll() is not None, timeout=60)
             for _ in range(50):
                 executor.spin_once(timeout_sec=0.01)
             node.destroy_node()
-        assert plant.returncode == 0, plant.stdout.read()
+        assert plant.process.returncode == 0, plant.output()
     finally:
         for process in processes:
-            if process.poll() is None:
-                process.send_signal(signal.SIGINT)
-                process.wait(timeout=10)
+            process.stop()
     watchdog = watchdog_reports()[0]
     acted, last_command = int(watchdog['time_ns']), int(watchdog['last_command_ns'])
     assert last_command == max(stamp_ns(c) for c in commands if stamp_ns(c) <= acted)

@@ -117,7 +117,7 @@ def run_node(node_class, args=None) -> int:
             return EXIT_CONFIG_ERROR
         return 0
     rclpy.init(args=args)
-    node = None
+    node = executor = None
     try:
         node = node_class()
         executor = EventsExecutor()
@@ -131,6 +131,8 @@ def run_node(node_class, args=None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
     finally:
+        if executor is not None:
+            executor.shutdown()
         if node is not None:
             node.destroy_node()
         if rclpy.ok():

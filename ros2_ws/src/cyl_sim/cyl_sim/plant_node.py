@@ -108,7 +108,12 @@ class PlantNode(Node):
     def publish_state(self) -> None:
         """Publish /clock and /joint_states for the current tick (once the run has started)."""
         if not self.started:
-            if not self.autostart or self.state_publisher.get_subscription_count() < self.wait_for_subscribers:
+            if not self.autostart:
+                return
+            listening = self.state_publisher.get_subscription_count()
+            if listening < self.wait_for_subscribers:
+                self.get_logger().info(f'waiting for {self.wait_for_subscribers} subscribers on '
+                                       f'{qos.JOINT_STATES} ({listening} so far)', throttle_duration_sec=5.0)
                 return
             self.started = True
         self.state_published = True
