@@ -6,13 +6,12 @@ import sys
 import numpy as np
 import pytest
 
-from cyl_control.batch import (Instance, StreamingMetrics, format_sweep_table, grid, nominal_torque, run_batch,
+from cyl_control.batch import (Instance, StreamingMetrics, format_sweep_table, grid, run_batch,
                                sample)
 from cyl_control.cli import main
 from cyl_control.controllers import make_controller
 from cyl_control.engine import run_offline
 from cyl_control.metrics import METRIC_KEYS, compute_metrics
-from cyl_sim.model import ManipulatorParameters, coriolis_matrix, gravity_vector, inertia_matrix
 from cyl_sim.safety import SafetyLimits
 from cyl_sim.scenario import load_scenario
 
@@ -94,17 +93,6 @@ def test_streaming_metrics_on_random_signals():
             else:
                 np.testing.assert_allclose(value, expected[key], rtol=1e-12, err_msg=key)
     assert arrays['settling_time'][1] == pytest.approx(0.2) and arrays['settling_time'][2] == 0.0
-
-
-def test_nominal_torque_is_the_matrix_form():
-    rng = np.random.default_rng(7)
-    params = ManipulatorParameters(J13=1.3, m2=0.7, m3=1.1)
-    q, dq, v, a = (rng.normal(size=(3, 5)) for _ in range(4))
-    batched = nominal_torque(params, q, dq, v, a)
-    for i in range(5):
-        expected = (inertia_matrix(params, q[:, i]) @ a[:, i] + coriolis_matrix(params, q[:, i], dq[:, i]) @ v[:, i]
-                    + gravity_vector(params))
-        np.testing.assert_allclose(batched[:, i], expected, rtol=1e-14, atol=1e-14)
 
 
 def test_torque_clamp_as_the_offline_engine(scenario):

@@ -3,7 +3,7 @@ import numpy as np
 import pytest
 
 from cyl_sim.model import (Disturbances, Manipulator, ManipulatorParameters, coriolis_matrix, gravity_vector,
-                           inertia_matrix, regressor, sign)
+                           inertia_matrix, regressor, rigid_body_torque, sign)
 
 RNG = np.random.default_rng(7)
 PARAMS = ManipulatorParameters(J13=1.3, m2=0.8, m3=1.1)
@@ -62,6 +62,18 @@ def test_regressor_is_linear_in_lumped_parameters():
         v, a = RNG.normal(size=3), RNG.normal(size=3)
         expected = inertia_matrix(PARAMS, q) @ a + coriolis_matrix(PARAMS, q, dq) @ v + gravity_vector(PARAMS)
         assert np.allclose(regressor(PARAMS, q, dq, v, a) @ PARAMS.linear_parameters(), expected)
+
+
+def test_rigid_body_torque_is_the_matrix_form_for_floats_and_batches():
+    q, dq, v, a = (RNG.normal(size=(3, 5)) for _ in range(4))
+    batched = np.array(rigid_body_torque(PARAMS, q, dq, v, a))
+    for i in range(5):
+        expected = (inertia_matrix(PARAMS, q[:, i]) @ a[:, i] + coriolis_matrix(PARAMS, q[:, i], dq[:, i]) @ v[:, i]
+                    + gravity_vector(PARAMS))
+        single = rigid_body_torque(PARAMS, *(x[:, i].tolist() for x in (q, dq, v, a)))
+        assert all(isinstance(value, float) for value in single)
+        np.testing.assert_allclose(single, expected, rtol=1e-13, atol=1e-13)
+        np.testing.assert_allclose(batched[:, i], expected, rtol=1e-13, atol=1e-13)
 
 
 @pytest.mark.parametrize('field', ['J13', 'm2', 'm3', 'g'])

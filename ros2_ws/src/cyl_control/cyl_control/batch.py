@@ -10,10 +10,8 @@ alone through the offline engine (tests/test_batch.py: every state to 1e-9).
 Arrays are joint-major: a batch state is (6, B) (q1..q3, dq1..dq3 rows), torques (3, B); per-instance constants
 are (B,) arrays broadcasting along the joint axis. The scalar modules' code does the work wherever it is written
 for arrays: the plant is ``Manipulator.joint_acceleration`` with per-instance masses (``LumpedParameters`` of
-arrays), the robust law reuses ``RobustController.switching``, ``sliding_surface`` and the derived constants of
-``robust_bounds`` (through ``from_scenario``), and PID is ``PidController.torque`` unchanged; only what the scalar
-code writes as 3x3 matrix products or vector norms is written here per component (``nominal_torque``,
-``equivalent_control_bound``), and tested against it.
+arrays), the robust law is ``RobustController.torque`` (written per component) with the derived constants of
+``robust_bounds`` (through ``from_scenario``), and PID is ``PidController.torque``; both unchanged.
 
 Metrics are accumulated tick by tick (``StreamingMetrics``: the definitions of ``metrics.compute_metrics``, tested
 equal to it on recorded runs); with ``record=True`` the whole run is kept and ``compute_metrics`` itself is used.
@@ -39,7 +37,7 @@ from cyl_sim.safety import SafetyLimits
 
 from .controllers import make_controller
 from .controllers.pid import PidController
-from .controllers.robust import RobustController, sliding_surface
+from .controllers.robust import RobustController
 from .engine import RunRecord
 from .metrics import METRIC_KEYS, SETTLING_THRESHOLD, compute_metrics
 
@@ -80,39 +78,12 @@ def sample(count: int, mass_range=(0.8, 1.2), seed: int = 0, k=(None,), c=(None,
     return grid([float(s) for s in scales], k, c, mode)
 
 
-def nominal_torque(nominal, q, dq, velocity, acceleration):
-    """M0(q) acceleration + C0(q, dq) velocity + G0 per component, for (3, B) arrays: Eq. 8's model terms, the
-    model terms of ``RobustController.torque`` (``inertia_matrix``, ``coriolis_matrix``, ``gravity_vector``)
-    written out (M0 is diagonal, C0 has three non-zero entries)."""
-    radial = nominal.radial_mass
-    radial_q2 = radial * q[1]
-    return np.stack((
-        (nominal.J13 + radial * q[1] ** 2) * acceleration[0] + radial_q2 * dq[1] * velocity[0]
-        + radial_q2 * dq[0] * velocity[1],
-        radial * acceleration[1] - radial_q2 * dq[0] * velocity[0],
-        nominal.m3 * acceleration[2] - nominal.m3 * nominal.g,
-    ))
-
-
-def _column_norm(values) -> np.ndarray:
-    """||v|| of every column of a (3, B) or (3, 1) array."""
-    return np.sqrt(np.add.reduce(values * values, axis=0))
-
-
 class BatchRobust(RobustController):
-    """``RobustController`` over a batch of one mode: its constants are (B,) arrays, its signals (3, B);
-    ``switching`` (sign, linear, saturation) and ``sliding_surface`` are the scalar controller's own."""
-
-    def equivalent_control_bound(self, dq, dq_d, ddq_d, error_rate):
-        """||u_eq|| of Eq. 29 per instance."""
-        return (self.rho * _column_norm(ddq_d) + self.alpha * _column_norm(dq_d) + self.beta * _column_norm(dq)
-                + self.d * _column_norm(error_rate) + self.phi)
+    """``RobustController`` over a batch of one mode: its constants are (B,) arrays, its signals (3, B); the law
+    is the scalar controller's own, run on the three (B,) rows."""
 
     def torque(self, t, q, dq, q_d, dq_d, ddq_d):
-        error, error_rate = q_d - q, dq_d - dq
-        surface = sliding_surface(error, error_rate, self.c)
-        u = self.k * self.equivalent_control_bound(dq, dq_d, ddq_d, error_rate) * self.switching(surface)
-        return nominal_torque(self.nominal, q, dq, dq_d, ddq_d + u)
+        return np.array(super().torque(t, q, dq, q_d, dq_d, ddq_d))
 
 
 class BatchPid(PidController):

@@ -49,18 +49,20 @@ def run_offline(scenario, controller, progress=None, limits: SafetyLimits = Safe
     gate = CommandGate(limits)
     controller.reset()
     count = scenario.num_ticks + 1
-    samples = {name: np.empty((count, 3)) for name in ('q', 'dq', 'q_d', 'dq_d', 'ddq_d', 'tau')}
-    time = np.empty(count)
+    names = ('q', 'dq', 'q_d', 'dq_d', 'ddq_d', 'tau')
+    rows, times = [], []
+    sample, compute = scenario.trajectory.sample, controller.compute
     for k in range(count):
         t = seconds(plant.time_ns)
         q, dq = plant.q, plant.dq
-        q_d, dq_d, ddq_d = scenario.trajectory.sample(t)
-        tau = controller.compute(t, q, dq, q_d, dq_d, ddq_d)
-        time[k] = t
-        for name, value in zip(samples, (q, dq, q_d, dq_d, ddq_d, tau)):
-            samples[name][k] = value
+        q_d, dq_d, ddq_d = sample(t)
+        tau = compute(t, q, dq, q_d, dq_d, ddq_d)
+        times.append(t)
+        rows.append((q, dq, q_d, dq_d, ddq_d, tau))
         if k < count - 1:
             plant.step(gate.clamp(tau))
         if progress is not None and k % 1000 == 0:
             progress(k, count - 1)
-    return RunRecord(time=time, **samples)
+    stacked = np.array(rows, dtype=float)        # (N + 1, 6, 3)
+    samples = {name: np.ascontiguousarray(stacked[:, i]) for i, name in enumerate(names)}
+    return RunRecord(time=np.array(times), **samples)

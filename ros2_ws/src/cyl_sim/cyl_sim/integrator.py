@@ -76,7 +76,7 @@ class Plant:
     def step(self, tau) -> None:
         """Advance one control period under the constant torque ``tau`` [N m, N, N]."""
         try:
-            tau1, tau2, tau3 = (float(v) for v in tau)
+            tau1, tau2, tau3 = map(float, tau.tolist() if isinstance(tau, np.ndarray) else tau)
         except (TypeError, ValueError):
             tau1 = tau2 = tau3 = None
         if tau1 is None or not (math.isfinite(tau1) and math.isfinite(tau2) and math.isfinite(tau3)):

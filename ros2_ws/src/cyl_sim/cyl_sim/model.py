@@ -120,6 +120,21 @@ def gravity_vector(params: ManipulatorParameters, q=None) -> np.ndarray:
     return np.array([0.0, 0.0, -params.m3 * params.g])
 
 
+def rigid_body_torque(params: ManipulatorParameters, q, dq, velocity, acceleration) -> tuple:
+    """M(q) acceleration + C(q, dq) velocity + G(q), Eq. 31-33 written out per component (M is diagonal, C has
+    three non-zero entries) [N m, N, N].
+
+    Each argument is three components: floats (one robot) or equal-shape arrays (a batch; a (3, B) array is three
+    (B,) rows). Returns the three components of the torque.
+    """
+    radial = params.radial_mass
+    radial_q2 = radial * q[1]
+    return ((params.J13 + radial * q[1] * q[1]) * acceleration[0]
+            + radial_q2 * (dq[1] * velocity[0] + dq[0] * velocity[1]),
+            radial * acceleration[1] - radial_q2 * dq[0] * velocity[0],
+            params.m3 * (acceleration[2] - params.g))
+
+
 def sign(x):
     """sign(x) with sign(0) = 0, for a float or a numpy array."""
     if isinstance(x, np.ndarray):

@@ -1,6 +1,7 @@
 """Desired joint trajectories q_d(t), dq_d(t), ddq_d(t) with analytic derivatives (t in s)."""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -33,13 +34,13 @@ class SumOfSines:
 
     def sample(self, t: float):
         """(q_d, dq_d, ddq_d) at time t [s]."""
-        q, dq, ddq = self.offset.copy(), np.zeros(NUM_JOINTS), np.zeros(NUM_JOINTS)
+        q, dq, ddq = self.offset, 0.0, 0.0
         for term in self.terms:
             angle = term.frequency * t + term.phase
-            s, c = np.sin(angle), np.cos(angle)
-            q += term.amplitude * s
-            dq += term.amplitude * term.frequency * c
-            ddq -= term.amplitude * term.frequency ** 2 * s
+            s, c = math.sin(angle), math.cos(angle)
+            q = q + term.amplitude * s
+            dq = dq + term.amplitude * (term.frequency * c)
+            ddq = ddq - term.amplitude * (term.frequency ** 2 * s)
         return q, dq, ddq
 
 

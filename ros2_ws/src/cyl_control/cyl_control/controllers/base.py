@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from itertools import chain
 
 import numpy as np
 
@@ -47,6 +48,9 @@ class Controller:
 
     name = ''
     parameters: tuple = ()
+    #: ``torque`` receives float arrays of shape (3,); False: lists of three floats, for a law written per
+    #: component (which the batch engine also runs on the rows of (3, B) arrays)
+    array_inputs = True
 
     @classmethod
     def defaults(cls, scenario, overrides=None) -> dict:
@@ -75,18 +79,24 @@ class Controller:
 
     def compute(self, t: float, q, dq, q_d, dq_d, ddq_d) -> np.ndarray:
         """Joint torques for the measured state (q, dq) and the desired (q_d, dq_d, ddq_d) at time t [s]."""
+        names = ('q', 'dq', 'q_d', 'dq_d', 'ddq_d')
         try:
-            signals = np.array((q, dq, q_d, dq_d, ddq_d), dtype=float)
-        except ValueError:
-            signals = None
-        if signals is None or signals.shape != (5, NUM_JOINTS):
-            raise ValueError(f'controller inputs q, dq, q_d, dq_d, ddq_d must each have {NUM_JOINTS} entries, '
+            signals = [v.tolist() if isinstance(v, np.ndarray) else list(map(float, v))
+                       for v in (q, dq, q_d, dq_d, ddq_d)]
+            finite = all(map(math.isfinite, chain.from_iterable(signals))) if all(
+                len(v) == NUM_JOINTS for v in signals) else None
+        except (TypeError, ValueError):
+            finite = None
+        if finite is None:
+            raise ValueError(f'controller inputs {", ".join(names)} must each have {NUM_JOINTS} entries, '
                              f'got {[np.shape(v) for v in (q, dq, q_d, dq_d, ddq_d)]}')
-        if not np.isfinite(signals).all() or not math.isfinite(t):
-            bad = [n for n, v in zip(('q', 'dq', 'q_d', 'dq_d', 'ddq_d'), signals) if not np.isfinite(v).all()]
+        if not (finite and math.isfinite(t)):
+            bad = [n for n, v in zip(names, signals) if not all(map(math.isfinite, v))]
             raise ValueError(f"controller input not finite: {', '.join(bad) or 't'}")
-        return self.torque(t, *signals)
+        if self.array_inputs:
+            signals = [np.array(v) for v in signals]
+        return np.array(self.torque(t, *signals))
 
-    def torque(self, t, q, dq, q_d, dq_d, ddq_d) -> np.ndarray:
-        """The control law proper, on validated float arrays."""
+    def torque(self, t, q, dq, q_d, dq_d, ddq_d):
+        """The control law proper, on validated inputs (see ``array_inputs``)."""
         raise NotImplementedError

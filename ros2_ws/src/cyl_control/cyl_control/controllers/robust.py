@@ -29,7 +29,7 @@ import math
 
 import numpy as np
 
-from cyl_sim.model import coriolis_matrix, gravity_vector, inertia_diagonal
+from cyl_sim.model import rigid_body_torque, sign
 
 from .base import Controller, Parameter
 
@@ -55,15 +55,28 @@ def robust_bounds(scenario, c: float) -> dict:
     }
 
 
-def sliding_surface(error, error_rate, c: float) -> np.ndarray:
+def sliding_surface(error, error_rate, c: float):
     """S = de + c e (Eq. 16)."""
     return error_rate + c * error
+
+
+def norm(vector):
+    """Euclidean norm of three components (floats, or equal-shape arrays: one norm per batch member)."""
+    return (vector[0] * vector[0] + vector[1] * vector[1] + vector[2] * vector[2]) ** 0.5
+
+
+def saturation(x):
+    """sat(x): x clipped to [-1, 1], for a float or a numpy array."""
+    if isinstance(x, np.ndarray):
+        return np.clip(x, -1.0, 1.0)
+    return -1.0 if x < -1.0 else (1.0 if x > 1.0 else x)
 
 
 class RobustController(Controller):
     """Robust tracking controller of Eq. 27-29 with the switching function chosen by ``mode``."""
 
     name = 'robust'
+    array_inputs = False
     parameters = (
         Parameter('mode', 'linear', 'switching: sign (Eq. 27), linear u_rs (Eq. 37), saturation (boundary layer)',
                   choices=MODES),
@@ -87,26 +100,25 @@ class RobustController(Controller):
                          rho=rho, alpha=alpha, beta=beta, d=d, phi=phi)
         self.mode, self.c, self.k, self.boundary_layer = mode, c, k, boundary_layer
         self.rho, self.alpha, self.beta, self.d, self.phi = rho, alpha, beta, d, phi
-        self._gravity = gravity_vector(self.nominal)
 
-    def equivalent_control_bound(self, dq, dq_d, ddq_d, error_rate) -> float:
-        """||u_eq|| of Eq. 29 (Euclidean norms of 3-vectors)."""
-        norm = math.hypot
-        return (self.rho * norm(*ddq_d) + self.alpha * norm(*dq_d) + self.beta * norm(*dq)
-                + self.d * norm(*error_rate) + self.phi)
+    def equivalent_control_bound(self, dq, dq_d, ddq_d, error_rate):
+        """||u_eq|| of Eq. 29."""
+        return (self.rho * norm(ddq_d) + self.alpha * norm(dq_d) + self.beta * norm(dq) + self.d * norm(error_rate)
+                + self.phi)
 
-    def switching(self, surface) -> np.ndarray:
-        """sign(S), S or sat(S / Phi), by mode."""
+    def switching(self, surface):
+        """sign(S), S or sat(S / Phi) of one component of S, by mode."""
         if self.mode == 'sign':
-            return np.sign(surface)
+            return sign(surface)
         if self.mode == 'linear':
             return surface
-        return np.clip(surface / self.boundary_layer, -1.0, 1.0)
+        return saturation(surface / self.boundary_layer)
 
     def torque(self, t, q, dq, q_d, dq_d, ddq_d):
-        error, error_rate = q_d - q, dq_d - dq
-        surface = sliding_surface(error, error_rate, self.c)
-        u = self.k * self.equivalent_control_bound(dq, dq_d, ddq_d, error_rate) * self.switching(surface)
-        # Eq. 8 with M0 for M: tau = M0 (ddq_d + u) + C0 dq_d + G0 (M0 is diagonal)
-        return (inertia_diagonal(self.nominal, q) * (ddq_d + u) + coriolis_matrix(self.nominal, q, dq) @ dq_d
-                + self._gravity)
+        """Per component: three floats each (``array_inputs`` False), or three arrays in the batch engine."""
+        error = [desired - measured for desired, measured in zip(q_d, q)]
+        error_rate = [desired - measured for desired, measured in zip(dq_d, dq)]
+        gain = self.k * self.equivalent_control_bound(dq, dq_d, ddq_d, error_rate)
+        u = [gain * self.switching(sliding_surface(e, de, self.c)) for e, de in zip(error, error_rate)]
+        # Eq. 8 with M0 for M: tau = M0 (ddq_d + u) + C0 dq_d + G0
+        return rigid_body_torque(self.nominal, q, dq, dq_d, [a + b for a, b in zip(ddq_d, u)])
