@@ -84,14 +84,14 @@ class Plant:
         acceleration = self.manipulator.joint_acceleration
 
         def derivative(t, x):
-            return x[3:] + list(acceleration(t, *x, tau1, tau2, tau3))
+            return [x[3], x[4], x[5], *acceleration(t, *x, tau1, tau2, tau3)]
 
         h = seconds(self.period_ns) / self.substeps
         t0 = seconds(self.time_ns)
         state = self._state
         for j in range(self.substeps):
             state = rk4_step(derivative, t0 + j * h, state, h)
-        if not all(math.isfinite(v) for v in state):
+        if not all(map(math.isfinite, state)):
             raise FloatingPointError(f'plant state became non-finite at t = {seconds(self.time_ns):.6f} s')
         self._state = state
         self.tick += 1

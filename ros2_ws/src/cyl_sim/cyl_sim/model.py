@@ -175,22 +175,23 @@ class Manipulator:
     params: ManipulatorParameters = field(default_factory=ManipulatorParameters)
     disturbances: Disturbances = field(default_factory=Disturbances)
 
+    def __post_init__(self):
+        p, d = self.params, self.disturbances       # the constants of joint_acceleration, looked up once
+        object.__setattr__(self, '_constants', (p.J13, p.radial_mass, p.m3, p.m3 * p.g, *d.viscous, *d.static,
+                                                *d.external))
+
     def joint_acceleration(self, t, q1, q2, q3, dq1, dq2, dq3, tau1, tau2, tau3):
         """ddq from Eq. 1 solved for the acceleration; M is diagonal, so component-wise.
 
         Arguments are floats (one robot) or equal-shape arrays (a batch); t in s is shared. Returns (ddq1, ddq2, ddq3).
         """
-        p, d = self.params, self.disturbances
-        radial = p.radial_mass
-        fv1, fv2, fv3 = d.viscous
-        fs1, fs2, fs3 = d.static
-        a1, a2, a3 = d.external
+        J13, radial, m3, weight, fv1, fv2, fv3, fs1, fs2, fs3, a1, a2, a3 = self._constants
         # Eq. 1: M ddq = tau - C dq - G - F_d dq - F_s sign(dq) - T_d
         coriolis1 = radial * q2 * (dq2 * dq1 + dq1 * dq2)        # row 1 of C(q, dq) dq, Eq. 32
         coriolis2 = -radial * q2 * dq1 * dq1                     # row 2 of C(q, dq) dq
-        ddq1 = (tau1 - coriolis1 - fv1 * dq1 - fs1 * sign(dq1) - a1 * math.sin(t)) / (p.J13 + radial * q2 * q2)
+        ddq1 = (tau1 - coriolis1 - fv1 * dq1 - fs1 * sign(dq1) - a1 * math.sin(t)) / (J13 + radial * q2 * q2)
         ddq2 = (tau2 - coriolis2 - fv2 * dq2 - fs2 * sign(dq2) - a2) / radial
-        ddq3 = (tau3 + p.m3 * p.g - fv3 * dq3 - fs3 * sign(dq3) - a3) / p.m3   # G3 = -m3 g, Eq. 33
+        ddq3 = (tau3 + weight - fv3 * dq3 - fs3 * sign(dq3) - a3) / m3   # G3 = -m3 g (weight m3 g), Eq. 33
         return ddq1, ddq2, ddq3
 
     def inverse_dynamics(self, t: float, q, dq, ddq) -> np.ndarray:
