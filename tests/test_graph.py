@@ -154,7 +154,8 @@ def test_parameter_files_hold_the_paper_setup_and_every_parameter_is_described(p
 
 @pytest.mark.parametrize('package, executable, parameter', [
     ('cyl_sim', 'plant', 'safe_action'), ('cyl_sim', 'trajectory', 'window'),
-    ('cyl_control', 'pid_controller', 'pid.kp'), ('cyl_msgs_util', 'recorder', 'compression')])
+    ('cyl_control', 'pid_controller', 'pid.kp'), ('cyl_msgs_util', 'recorder', 'compression'),
+    ('cyl_msgs_util', 'player', 'rate')])     # the player needs a bag to start, not to describe itself
 def test_help_lists_the_parameters_with_descriptions(tmp_path, ros_domain, package, executable, parameter):
     result = subprocess.run([str(VENV_BIN / 'ros2'), 'run', package, executable, '--help'], cwd=tmp_path,
                             capture_output=True, text=True, timeout=60)

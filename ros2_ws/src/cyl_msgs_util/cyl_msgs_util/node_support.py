@@ -93,12 +93,26 @@ def print_help(node_class, args) -> None:
 
 
 def _print_parameters(node_class, context) -> None:
+    """Every parameter the node declares; a node (class) that refuses the given or default values still lists
+    what it declared before refusing, and the refusal follows the list."""
+    refusal = None
     try:
-        node = node_class(context=context)
+        if isinstance(node_class, type):
+            node = node_class.__new__(node_class)     # kept even when __init__ raises part way through
+            try:
+                node.__init__(context=context)
+            except ConfigurationError as error:
+                if getattr(node, 'handle', None) is None:      # refused before the node existed
+                    raise
+                refusal = error
+        else:                                          # a factory
+            node = node_class(context=context)
         print('parameters (set with --ros-args -p NAME:=VALUE or --params-file FILE):')
         for name, parameter in sorted(node.get_parameters_by_prefix('').items()):
             description = node.describe_parameter(name).description
             print(f'  {name} = {parameter.value!r}\n      {description}')
+        if refusal is not None:
+            print(f'\nwith these values the node does not start: {refusal}')
         node.destroy_node()
     finally:
         context.try_shutdown()
