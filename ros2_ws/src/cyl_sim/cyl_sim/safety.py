@@ -62,7 +62,7 @@ class CommandGate:
 
     def clamp(self, torque: np.ndarray) -> np.ndarray:
         """``torque`` limited to the per-joint bounds; a clamped command counts as a saturation."""
-        if (np.abs(torque) <= self._limit).all():
+        if all(abs(value) <= limit for value, limit in zip(torque.tolist(), self.limits.torque_limit)):
             return torque
         self.saturated += 1
         return np.clip(torque, -self._limit, self._limit)

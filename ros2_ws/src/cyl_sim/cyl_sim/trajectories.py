@@ -34,13 +34,15 @@ class SumOfSines:
 
     def sample(self, t: float):
         """(q_d, dq_d, ddq_d) at time t [s]."""
-        q, dq, ddq = self.offset, 0.0, 0.0
+        q, dq, ddq = self.offset, None, None
         for term in self.terms:
             angle = term.frequency * t + term.phase
             s, c = math.sin(angle), math.cos(angle)
             q = q + term.amplitude * s
-            dq = dq + term.amplitude * (term.frequency * c)
-            ddq = ddq - term.amplitude * (term.frequency ** 2 * s)
+            velocity = term.amplitude * (term.frequency * c)
+            acceleration = term.amplitude * (-term.frequency ** 2 * s)
+            dq = velocity if dq is None else dq + velocity
+            ddq = acceleration if ddq is None else ddq + acceleration
         return q, dq, ddq
 
 
