@@ -58,11 +58,11 @@ def run_offline(scenario, controller, progress=None, limits: SafetyLimits = Safe
         q_d, dq_d, ddq_d = sample(t)
         tau = compute(t, q, dq, q_d, dq_d, ddq_d)
         times.append(t)
-        rows.append((q, dq, q_d, dq_d, ddq_d, tau))
+        rows.extend((q, dq, q_d, dq_d, ddq_d, tau))     # arrays only: nothing here for the cyclic GC to scan
         if k < count - 1:
             plant.step(gate.clamp(tau))
         if progress is not None and k % 1000 == 0:
             progress(k, count - 1)
-    stacked = np.array(rows, dtype=float)        # (N + 1, 6, 3)
+    stacked = np.array(rows, dtype=float).reshape(count, len(names), 3)
     samples = {name: np.ascontiguousarray(stacked[:, i]) for i, name in enumerate(names)}
     return RunRecord(time=np.array(times), **samples)
