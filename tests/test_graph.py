@@ -1,6 +1,5 @@
 """The ROS 2 graph: lockstep equals the offline engine, run-time switching, parameter refusal, processes."""
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -10,7 +9,7 @@ import rclpy
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from conftest import NodeProcess, short
+from conftest import VENV_BIN, NodeProcess, short
 from cyl_control.controller_node import ControllerNode
 from cyl_control.controllers import make_controller
 from cyl_control.engine import run_offline
@@ -18,7 +17,6 @@ from cyl_control.graph import Graph, isolated_context, run_graph
 from cyl_msgs_util import qos
 from cyl_msgs_util.node_support import ConfigurationError
 
-VENV_BIN = Path(sys.executable).parent
 CASES = [('robust', {'mode': 'sign'}), ('robust', {'mode': 'linear'}), ('robust', {'mode': 'saturation'}),
          ('robust', {'mode': 'linear', 'c': 10.0, 'k': 2.0}),       # derived constants (d) follow c
          ('pid', {}), ('fopid', {}), ('adaptive_optimal', {})]

@@ -2,9 +2,7 @@
 import math
 import signal
 import subprocess
-import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -15,7 +13,7 @@ from hypothesis import strategies as st
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
-from conftest import NodeProcess
+from conftest import VENV_BIN, NodeProcess
 from cyl_control.controller_node import ControllerNode
 from cyl_control.graph import isolated_context
 from cyl_msgs_util import qos
@@ -23,7 +21,6 @@ from cyl_msgs_util.conversions import joint_state_msg, ns_to_time
 from cyl_sim.plant_node import PlantNode
 from cyl_sim.safety import REFUSAL_REASONS
 
-VENV_BIN = Path(sys.executable).parent
 NAMES = ['joint1', 'joint2', 'joint3']
 
 
