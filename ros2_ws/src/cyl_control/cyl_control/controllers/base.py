@@ -83,11 +83,11 @@ class Controller:
         try:
             signals = [v.tolist() if isinstance(v, np.ndarray) else list(map(float, v))
                        for v in (q, dq, q_d, dq_d, ddq_d)]
-            finite = all(map(math.isfinite, chain.from_iterable(signals))) if all(
-                len(v) == NUM_JOINTS for v in signals) else None
-        except (TypeError, ValueError):
-            finite = None
-        if finite is None:
+            well_formed = all(len(v) == NUM_JOINTS for v in signals)
+            finite = well_formed and all(map(math.isfinite, chain.from_iterable(signals)))
+        except (TypeError, ValueError):     # not numbers, or nested (a 2-D array's rows)
+            well_formed = False
+        if not well_formed:
             raise ValueError(f'controller inputs {", ".join(names)} must each have {NUM_JOINTS} entries, '
                              f'got {[np.shape(v) for v in (q, dq, q_d, dq_d, ddq_d)]}')
         if not (finite and math.isfinite(t)):
