@@ -4,7 +4,7 @@ VENV := .venv
 PY := $(VENV)/bin/python
 PKGS := ros2_ws/src/cyl_sim ros2_ws/src/cyl_msgs_util ros2_ws/src/cyl_control
 PKG_FILES := $(foreach p,$(PKGS),$(p)/setup.py $(p)/package.xml $(wildcard $(p)/config/*.yaml)) \
-	ros2_ws/src/cyl_msgs_util/cyl_msgs_util/ament_shim.py
+	tools/pyproject.toml $(wildcard tools/cyl_venv/*.py)
 STAMP := $(VENV)/.setup-stamp
 PIP_VERSION := 26.3
 
@@ -17,8 +17,8 @@ $(STAMP): requirements.txt $(PKG_FILES)
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --disable-pip-version-check pip==$(PIP_VERSION)
 	$(PY) -m pip install --quiet --disable-pip-version-check -r requirements.txt
-	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps $(foreach p,$(PKGS),-e $(p))
-	$(PY) -m cyl_msgs_util.ament_shim --prefix $(VENV)
+	$(PY) -m pip install --quiet --disable-pip-version-check --no-deps $(foreach p,$(PKGS) tools,-e $(p))
+	$(PY) -m cyl_venv.ament_shim --prefix $(VENV)
 	touch $(STAMP)
 
 test: setup

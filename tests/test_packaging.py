@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 from ament_index_python import get_package_prefix
-from cyl_msgs_util.ament_shim import PACKAGES as SHIM_PACKAGES
+from cyl_venv.ament_shim import PACKAGES as SHIM_PACKAGES
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / 'ros2_ws' / 'src'
@@ -43,7 +43,7 @@ def run(cmd, **kwargs):
 
 def run_shim(prefix, path):
     """Run the shim on ``prefix`` with ``PATH=path``; assert success and return stdout."""
-    proc = run([sys.executable, '-m', 'cyl_msgs_util.ament_shim', '--prefix', prefix],
+    proc = run([sys.executable, '-m', 'cyl_venv.ament_shim', '--prefix', prefix],
                env=clean_env(PATH=str(path)))
     assert proc.returncode == 0, proc.stderr
     return proc.stdout
@@ -133,7 +133,7 @@ def test_venv_resolves_without_ament_prefix_path():
     """The venv's .pth (installed by `make setup`) puts the venv on AMENT_PREFIX_PATH."""
     code = "from ament_index_python import get_package_prefix; print(get_package_prefix('cyl_sim'))"
     for cmd in ([sys.executable, '-c', code],
-                [sys.executable, '-m', 'cyl_msgs_util.ros2_fallback', 'pkg', 'prefix', 'cyl_sim']):
+                [sys.executable, '-m', 'cyl_venv.ros2_fallback', 'pkg', 'prefix', 'cyl_sim']):
         proc = run(cmd, env=clean_env())
         assert proc.returncode == 0, f'{proc.stderr}\n(has `make setup` run the shim on the venv?)'
         assert Path(proc.stdout.strip()).resolve() == Path(sys.prefix).resolve()
@@ -178,7 +178,7 @@ def demo_prefix(tmp_path):
 
 def fallback(prefix, *args):
     """Run the fallback module with only ``prefix`` (and the venv) on AMENT_PREFIX_PATH."""
-    return run([sys.executable, '-m', 'cyl_msgs_util.ros2_fallback', *args],
+    return run([sys.executable, '-m', 'cyl_venv.ros2_fallback', *args],
                env=clean_env(AMENT_PREFIX_PATH=str(prefix)))
 
 
@@ -187,7 +187,7 @@ def test_fallback_run_semantics(demo_prefix):
     assert (proc.returncode, proc.stdout) == (0, '--ros-args -p x:=1\n')
     proc = fallback(demo_prefix, 'run', '--prefix', 'echo PREFIX', 'demo', 'args', '--help')
     assert proc.stdout == f'PREFIX {demo_prefix}/lib/demo/args --help\n'
-    with subprocess.Popen([sys.executable, '-m', 'cyl_msgs_util.ros2_fallback', 'run', 'demo', 'pid'],
+    with subprocess.Popen([sys.executable, '-m', 'cyl_venv.ros2_fallback', 'run', 'demo', 'pid'],
                           stdout=subprocess.PIPE, text=True,
                           env=clean_env(AMENT_PREFIX_PATH=str(demo_prefix))) as child:
         assert int(child.communicate(timeout=60)[0]) == child.pid  # exec'd, not a grandchild

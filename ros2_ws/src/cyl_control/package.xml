@@ -7,16 +7,18 @@
   <maintainer email="maintainers@cyl-workbench.invalid">cyl workbench maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <exec_depend>cyl_sim</exec_depend>
   <exec_depend>cyl_msgs_util</exec_depend>
+  <exec_depend>cyl_sim</exec_depend>
   <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- also rosbags, mcap and mcap-ros2-support from PyPI (requirements.txt): no rosdep keys -->
+  <!-- from PyPI (requirements.txt pins it): rosdep's pip key -->
+  <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -7,11 +7,11 @@
   <maintainer email="maintainers@cyl-workbench.invalid">cyl workbench maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>cyl_msgs_util</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
-  <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 

@@ -24,7 +24,6 @@ from rosbags.typesys import Stores, get_typestore
 from cyl_msgs_util import interface
 from cyl_msgs_util.bag_reader import read_bag
 from cyl_sim.integrator import seconds
-from cyl_sim.model import JOINT_NAMES
 
 from .engine import RunRecord
 
@@ -61,7 +60,7 @@ def _joint_order(names: tuple) -> list:
     """``interface.joint_order``, cached per name tuple; ValueError unless ``names`` is a permutation of joint1..3."""
     order = interface.joint_order(names)
     if order is None:
-        raise ValueError(f'joint names must be a permutation of {list(JOINT_NAMES)}, got {list(names)}')
+        raise ValueError(f'joint names must be a permutation of {list(interface.JOINT_NAMES)}, got {list(names)}')
     return order
 
 

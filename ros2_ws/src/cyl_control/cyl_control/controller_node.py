@@ -23,9 +23,10 @@ from trajectory_msgs.msg import JointTrajectory
 
 from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import desired_points, joint_state_arrays, joint_state_msg
-from cyl_msgs_util.node_support import (ConfigurationError, Diagnostics, declare, declare_scenario, guarded,
-                                        on_sim_time, run_node)
+from cyl_msgs_util.node_support import (ConfigurationError, Diagnostics, declare, guarded, on_sim_time,
+                                        run_node)
 from cyl_sim.integrator import seconds
+from cyl_sim.scenario_parameters import declare_scenario
 
 from .controllers import CONTROLLERS, controller_class
 from .switching import BumplessSwitch

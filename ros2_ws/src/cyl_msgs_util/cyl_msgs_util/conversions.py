@@ -11,9 +11,7 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from cyl_sim.model import JOINT_NAMES
-
-from .interface import NS_PER_S, joint_order, stamp_to_ns  # noqa: F401  (stamp_to_ns is re-exported)
+from .interface import JOINT_NAMES, NS_PER_S, joint_order, stamp_to_ns  # noqa: F401 (re-exported)
 
 
 def ns_to_time(ns: int) -> Time:

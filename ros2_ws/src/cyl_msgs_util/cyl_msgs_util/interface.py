@@ -4,7 +4,9 @@ Importable where rclpy is not (offline analysis); ``qos`` and ``conversions`` bu
 """
 from __future__ import annotations
 
-from cyl_sim.model import joint_order  # noqa: F401  (re-exported: part of the interface)
+#: The joints, in the order of every per-joint array of the workbench: q1 base rotation [rad], q2 radial
+#: extension [m], q3 vertical stroke [m].
+JOINT_NAMES = ('joint1', 'joint2', 'joint3')
 
 JOINT_STATES = '/joint_states'
 JOINT_COMMANDS = '/joint_commands'
@@ -21,6 +23,16 @@ TOPIC_TYPES = {
 }
 
 NS_PER_S = 1_000_000_000
+
+
+def joint_order(names) -> list | None:
+    """Indices that put per-joint values named ``names`` in joint1..3 order; None unless a permutation."""
+    names = list(names)
+    if names == list(JOINT_NAMES):
+        return [0, 1, 2]
+    if sorted(names) != sorted(JOINT_NAMES):
+        return None
+    return [names.index(name) for name in JOINT_NAMES]
 
 
 def stamp_to_ns(stamp) -> int:

@@ -1,8 +1,6 @@
-"""What every node shell shares: declared parameters with descriptors, the scenario parameters, and ``main``.
+"""What every node shell shares: declared parameters with descriptors, diagnostics, and ``main``.
 
-A node's constants are ROS parameters declared with a description and, where one exists, a range. The scenario
-is the ``scenario`` parameter (paper, nominal or a YAML file) with every scenario key (``duration``,
-``nominal.m3``, ...) also declared, so one parameter file configures every node alike.
+A node's constants are ROS parameters declared with a description and, where one exists, a range.
 """
 from __future__ import annotations
 
@@ -20,7 +18,6 @@ from rclpy.parameter import Parameter as RosParameter
 from rclpy.experimental.events_executor import EventsExecutor
 
 from cyl_msgs_util import qos
-from cyl_sim.scenario import SCENARIO_KEY_DOCS, ScenarioError, build_scenario, flatten, resolve_config, unflatten
 
 EXIT_CONFIG_ERROR = 2
 
@@ -65,19 +62,6 @@ def declare(node, name: str, default, description: str, **limits):
     if choices and value not in choices:
         raise ConfigurationError(f"parameter {name} must be one of {', '.join(choices)}, got {value!r}")
     return value
-
-
-def declare_scenario(node):
-    """Declare ``scenario`` and every scenario key; return the Scenario they describe."""
-    source = declare(node, 'scenario', 'paper', 'scenario: paper, nominal or a YAML file merged over paper',
-                     read_only=True)
-    try:
-        base = resolve_config(source)
-        values = {key: declare(node, key, value, SCENARIO_KEY_DOCS[key], read_only=True)
-                  for key, value in flatten(base).items()}
-        return build_scenario(resolve_config(source, unflatten(values)))
-    except ScenarioError as error:
-        raise ConfigurationError(str(error)) from None
 
 
 def print_help(node_class, args) -> None:

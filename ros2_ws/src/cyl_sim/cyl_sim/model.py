@@ -14,17 +14,6 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 NUM_JOINTS = 3
-JOINT_NAMES = ('joint1', 'joint2', 'joint3')
-
-
-def joint_order(names) -> list | None:
-    """Indices that put per-joint values named ``names`` in joint1..3 order; None unless a permutation of them."""
-    names = list(names)
-    if names == list(JOINT_NAMES):
-        return [0, 1, 2]
-    if sorted(names) != sorted(JOINT_NAMES):
-        return None
-    return [names.index(name) for name in JOINT_NAMES]
 
 
 @dataclass(frozen=True)

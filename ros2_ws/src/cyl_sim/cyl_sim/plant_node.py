@@ -28,10 +28,11 @@ from sensor_msgs.msg import JointState
 
 from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import clock_msg, joint_state_msg, stamp_to_ns
-from cyl_msgs_util.node_support import ConfigurationError, Diagnostics, declare, declare_scenario, guarded, run_node
+from cyl_msgs_util.node_support import ConfigurationError, Diagnostics, declare, guarded, run_node
 
 from .model import gravity_vector
 from .safety import CommandGate, SafetyLimits, StateOutOfBounds
+from .scenario_parameters import declare_scenario
 
 MODES = ('lockstep', 'free_running')
 SAFE_ACTIONS = ('zero', 'gravity')

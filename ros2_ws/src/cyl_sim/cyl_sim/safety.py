@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .model import JOINT_NAMES, joint_order
+from cyl_msgs_util.interface import JOINT_NAMES, joint_order
 
 REFUSAL_REASONS = ('non_finite', 'wrong_length', 'unknown_joints', 'stale', 'future', 'duplicate')
 

@@ -13,8 +13,10 @@ from trajectory_msgs.msg import JointTrajectory
 
 from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import desired_window_msg
-from cyl_msgs_util.node_support import declare, declare_scenario, guarded, on_sim_time, run_node
-from cyl_sim.integrator import seconds
+from cyl_msgs_util.node_support import declare, guarded, on_sim_time, run_node
+
+from .integrator import seconds
+from .scenario_parameters import declare_scenario
 
 
 class TrajectoryNode(Node):

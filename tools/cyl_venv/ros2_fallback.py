@@ -1,6 +1,6 @@
 """Minimal ``ros2`` command line for environments without a ROS 2 install.
 
-Installed as ``<prefix>/bin/ros2`` by :mod:`cyl_msgs_util.ament_shim` when no
+Installed as ``<prefix>/bin/ros2`` by :mod:`cyl_venv.ament_shim` when no
 real ``ros2`` is on ``PATH``.  It provides only ``ros2 run`` and ``ros2 pkg
 {executables,prefix,list}``, resolving executables exactly like ros2run:
 ``get_package_prefix(pkg)/lib/<pkg>/**/<exe>`` (executable files, dot
