@@ -248,7 +248,7 @@ def test_player_republishes_every_message_in_order_with_its_timing_and_stamps(gr
         listener.create_subscription(msg_type, topic, lambda message, topic=topic: received.append(
             (topic, message, time.monotonic_ns())), profile)
     player = graph.add(PlayerNode, bag=str(tmp_path / 'bag'), rate=rate, start_delay=0.1)
-    graph.spin_until(lambda: player.done)
+    graph.spin_until(player.finished.done)
     graph.spin_until(lambda: len(received) == len(stored), timeout=2.0)
 
     assert player.counts == {qos.JOINT_STATES: count, qos.DESIRED: 0, qos.JOINT_COMMANDS: 0, qos.CLOCK: count}

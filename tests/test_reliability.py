@@ -1,5 +1,5 @@
-"""Fault injection: bad commands, limits, bounds, a silent controller, bad states — each with its exact effect."""
-import math
+"""Fault injection through the nodes: bounds, a silent controller, bad states, a killed controller — each with its
+exact effect (the stepping policy's own cases, ROS-free, are in test_stepping)."""
 import signal
 import subprocess
 import time
@@ -8,8 +8,6 @@ import numpy as np
 import pytest
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
@@ -19,7 +17,6 @@ from cyl_control.graph import isolated_context
 from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import joint_state_msg, ns_to_time
 from cyl_sim.plant_node import PlantNode
-from cyl_sim.safety import REFUSAL_REASONS
 
 NAMES = ['joint1', 'joint2', 'joint3']
 
@@ -43,70 +40,13 @@ def command(stamp_ns, effort, names=NAMES):
     return msg
 
 
-effort_values = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=64),
-                          st.floats(min_value=-50, max_value=50))
-commands = st.tuples(
-    st.sampled_from(['current', 'past', 'future', 'previous']),
-    st.one_of(st.permutations(NAMES), st.lists(st.sampled_from(NAMES + ['elbow', '']), max_size=4)),
-    st.lists(effort_values, min_size=0, max_size=5),
-)
-
-
-def test_fuzzed_commands_never_raise_nor_make_the_state_non_finite(context):
-    node = plant_node(context)
-
-    @settings(max_examples=400, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
-    @given(st.lists(commands, min_size=1, max_size=40))
-    def fuzz(batch):
-        for when, names, effort in batch:
-            now, period = node.plant.time_ns, node.scenario.period_ns
-            stamp = {'current': now, 'past': now - 3 * period, 'future': now + period,
-                     'previous': now - period}[when]
-            before = node.plant.tick
-            node.on_command(command(stamp, effort, names))
-            assert np.isfinite(node.plant.q).all() and np.isfinite(node.plant.dq).all()
-            valid = (when == 'current' and sorted(names) == NAMES and len(effort) == 3
-                     and all(math.isfinite(v) for v in effort))
-            assert node.plant.tick == before + (1 if valid and not node.done else 0)
-            if node.done:
-                return
-    fuzz()
-    assert set(node.gate.refused) <= set(REFUSAL_REASONS)
-    assert sum(node.gate.refused.values()) > 0
-    node.destroy_node()
-
-
-def test_each_refusal_reason_is_counted_and_reordered_names_are_mapped(context):
-    node = plant_node(context)
-    period = node.scenario.period_ns
-    cases = [(command(0, [1, 2, float('nan')]), 'non_finite'), (command(0, [1, 2]), 'wrong_length'),
-             (command(0, [1, 2, 3], ['joint1', 'joint2', 'elbow']), 'unknown_joints'),
-             (command(period, [0, 0, 0]), 'future')]
-    for msg, reason in cases:
-        node.on_command(msg)
-        assert node.gate.refused[reason] == 1 and node.plant.tick == 0, reason
-    node.on_command(command(0, [3.0, 2.0, 1.0], ['joint3', 'joint2', 'joint1']))
-    assert node.plant.tick == 1 and node.applied_torque.tolist() == [1.0, 2.0, 3.0]
-    node.on_command(command(0, [3.0, 2.0, 1.0]))
-    node.on_command(command(-period, [3.0, 2.0, 1.0]))
-    assert node.gate.refused['duplicate'] == 1 and node.gate.refused['stale'] == 1 and node.plant.tick == 1
-    node.destroy_node()
-
-
-def test_torque_is_clamped_and_saturation_counted(context):
-    node = plant_node(context, torque_limit=[5.0, 5.0, 5.0])
-    node.on_command(command(0, [100.0, -100.0, 1.0]))
-    assert node.applied_torque.tolist() == [5.0, -5.0, 1.0] and node.gate.saturated == 1
-    node.destroy_node()
-
-
 def test_leaving_the_workspace_ends_the_run_with_the_last_state(context):
     node = plant_node(context, radial_range=[0.29, 0.31])
     published = []
     node.state_publisher.publish = published.append
-    while not node.done and node.plant.tick < 5000:
+    while not node.finished.done() and node.plant.tick < 5000:
         node.on_command(command(node.plant.time_ns, [0.0, 200.0, 11.77]))
-    assert node.done and node.exit_status == 1 and 'radial q2' in node.failure and 'left [0.29, 0.31]' in node.failure
+    assert node.finished.done() and node.finished.result() == 1 and 'radial q2' in node.failure and 'left [0.29, 0.31]' in node.failure
     assert published[-1].header.stamp.sec * 10 ** 9 + published[-1].header.stamp.nanosec == node.plant.time_ns
     assert published[-1].position[1] > 0.31
     tick = node.plant.tick
@@ -264,6 +204,6 @@ def test_sixty_seconds_free_running_at_1khz_with_the_recorder_loses_nothing(pape
         graph.spin_until(lambda: False, timeout=300)
         for _ in range(100):
             graph.executor.spin_once(timeout_sec=0.01)
-        assert graph.plant.exit_status == 0 and graph.plant.plant.tick == 60_000
+        assert graph.plant.finished.result() == 0 and graph.plant.plant.tick == 60_000
     counts = {topic: entry['message_count'] for topic, entry in bag_info(bag)['topics'].items()}
     assert counts == published

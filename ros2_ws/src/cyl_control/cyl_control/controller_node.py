@@ -29,6 +29,7 @@ from cyl_sim.integrator import seconds
 from cyl_sim.scenario_parameters import declare_scenario
 
 from .controllers import CONTROLLERS, controller_class
+from .desired_buffer import DesiredBuffer
 from .switching import BumplessSwitch
 
 
@@ -42,9 +43,9 @@ class ControllerNode(Node):
                                        choices=tuple(CONTROLLERS))
         handover = declare(self, 'handover_time', 0.1,
                            'bumpless hand-over: decay time of the torque offset after a switch [s]', minimum=0.0)
-        self.desired_tolerance_ns = round(1e9 * declare(
+        self.desired = DesiredBuffer(round(1e9 * declare(
             self, 'desired_tolerance', 0.01, 'oldest desired still used for a state without its own [s]',
-            minimum=0.0, maximum=10.0))
+            minimum=0.0, maximum=10.0)))
         for name, cls in CONTROLLERS.items():
             for spec in cls.parameters:
                 # a constant derived from the scenario (default None) is declared unset: it is derived from the
@@ -57,7 +58,6 @@ class ControllerNode(Node):
             self.switch = BumplessSwitch(self.build(self.controller_name, {}), handover)
         except ValueError as error:
             raise ConfigurationError(str(error)) from None
-        self.desired = {}            # stamp [ns] -> (q_d, dq_d, ddq_d)
         self.pending_state = None
         self.last_answer = None      # (stamp, command message)
         self.publisher = self.create_publisher(JointState, qos.JOINT_COMMANDS, qos.CONTROL_QOS)
@@ -101,7 +101,7 @@ class ControllerNode(Node):
 
     def on_desired(self, msg: JointTrajectory) -> None:
         for stamp, q_d, dq_d, ddq_d in desired_points(msg):
-            self.desired[stamp] = (q_d, dq_d, ddq_d)
+            self.desired.add(stamp, q_d, dq_d, ddq_d)
         if self.pending_state is not None:
             self.on_state(self.pending_state)
 
@@ -116,34 +116,15 @@ class ControllerNode(Node):
         if self.last_answer is not None and self.last_answer[0] == stamp:
             self.publisher.publish(self.last_answer[1])
             return
-        desired = self.desired_for(stamp)
+        desired = self.desired.at(stamp)
         if desired is None:
             self.pending_state = msg
-            return self.warn(f'no desired within {self.desired_tolerance_ns / 1e9:g} s of t = {seconds(stamp):g} s; '
-                             'waiting for /desired')
+            return self.warn(f'no desired within {self.desired.tolerance_ns / 1e9:g} s of t = '
+                             f'{seconds(stamp):g} s; waiting for /desired')
         self.pending_state = None
         command = joint_state_msg(stamp, effort=self.switch.compute(seconds(stamp), q, dq, *desired))
         self.last_answer = (stamp, command)
         self.publisher.publish(command)
-
-    def desired_for(self, stamp: int):
-        """The desired at ``stamp``, or the latest earlier one within the tolerance; older points are dropped.
-
-        /desired windows arrive in time order, so the dict's insertion order is time order: pruning stops at the
-        first point not before ``stamp``."""
-        earlier = []
-        for point_stamp in self.desired:
-            if point_stamp >= stamp:
-                break
-            earlier.append(point_stamp)
-        newest_earlier = earlier.pop() if earlier else None
-        for old in earlier:
-            del self.desired[old]
-        if stamp in self.desired:
-            return self.desired[stamp]
-        if newest_earlier is not None and stamp - newest_earlier <= self.desired_tolerance_ns:
-            return self.desired[newest_earlier]
-        return None
 
     def warn(self, message: str) -> None:
         """Log (throttled) and publish a WARN diagnostic: the state was not answered."""

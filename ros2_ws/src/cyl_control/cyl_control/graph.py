@@ -25,6 +25,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import desired_points, joint_state_arrays
+from cyl_msgs_util.node_support import spin_until
 from cyl_sim.plant_node import PlantNode
 from cyl_sim.trajectory_node import TrajectoryNode
 
@@ -105,10 +106,8 @@ def wait_for_discovery(executor, nodes, deadline: float) -> None:
             for publisher in node.publishers:
                 if publisher.topic_name in GRAPH_TOPICS and publisher.get_subscription_count() == 0:
                     yield publisher.topic_name
-    while (missing := sorted(set(unmatched()))):
-        if time.monotonic() > deadline:
-            raise TimeoutError(f"graph discovery incomplete: no peer on {', '.join(missing)}")
-        executor.spin_once(timeout_sec=0.01)
+    if not spin_until(executor, lambda: not any(unmatched()), deadline - time.monotonic(), period=0.01):
+        raise TimeoutError(f"graph discovery incomplete: no peer on {', '.join(sorted(set(unmatched())))}")
 
 
 class Graph:
@@ -159,36 +158,26 @@ class Graph:
         the plant publish its first state."""
         deadline = time.monotonic() + timeout
         wait_for_discovery(self.executor, self.nodes, deadline)
-        while 0 not in self.controller.desired:
-            if time.monotonic() > deadline:
-                raise TimeoutError('the controller received no /desired for t = 0')
-            self.executor.spin_once(timeout_sec=0.01)
+        if not spin_until(self.executor, lambda: self.controller.desired.covers(0),
+                          deadline - time.monotonic(), period=0.01):
+            raise TimeoutError('the controller received no /desired for t = 0')
         self.plant.start()
 
-    def spin_until(self, condition, timeout: float = 600.0, progress=None) -> None:
-        """Spin until ``condition()`` or the plant finishes; ``progress(tick, N)`` about every 1000 ticks."""
-        deadline, reported = time.monotonic() + timeout, 0
-        while not (self.plant.done or condition()):
-            self.executor.spin_once(timeout_sec=0.05)
-            if progress is not None and self.plant.plant.tick >= reported + 1000:
-                reported = self.plant.plant.tick
-                progress(reported, self.scenario.num_ticks)
-            if time.monotonic() > deadline:
-                raise TimeoutError(f'graph run did not finish within {timeout:g} s (tick {self.plant.plant.tick})')
+    def spin_until(self, condition, timeout: float = 600.0) -> None:
+        """Spin until ``condition()`` or the plant finishes; TimeoutError after ``timeout`` s."""
+        if not spin_until(self.executor, lambda: self.plant.finished.done() or condition(), timeout):
+            raise TimeoutError(f'graph run did not finish within {timeout:g} s (tick {self.plant.plant.tick})')
 
     def run(self, timeout: float = 600.0, progress=None) -> RunRecord | None:
         """Start, run to the end of the scenario and return the collected record (None without a collector).
 
         The executor spins in C++ until the plant's ``finished`` future completes, returning to Python only every
-        ``PROGRESS_PERIOD`` s for progress and the timeout."""
+        ``PROGRESS_PERIOD`` s for ``progress(tick, N)`` and the timeout."""
         self.start()
-        deadline = time.monotonic() + timeout
-        while not self.plant.finished.done():
-            self.executor.spin_until_future_complete(self.plant.finished, timeout_sec=PROGRESS_PERIOD)
-            if progress is not None:
-                progress(self.plant.plant.tick, self.scenario.num_ticks)
-            if time.monotonic() > deadline:
-                raise TimeoutError(f'graph run did not finish within {timeout:g} s (tick {self.plant.plant.tick})')
+        report = None if progress is None else (
+            lambda: progress(self.plant.plant.tick, self.scenario.num_ticks))
+        if not spin_until(self.executor, self.plant.finished, timeout, every=report, period=PROGRESS_PERIOD):
+            raise TimeoutError(f'graph run did not finish within {timeout:g} s (tick {self.plant.plant.tick})')
         if self.plant.failure:
             raise RuntimeError(f'plant stopped: {self.plant.failure}')
         for _ in range(20):            # deliver the last messages to the collector and the extra nodes

@@ -9,12 +9,14 @@ import contextlib
 import math
 import sys
 import tempfile
+import time
 
 import rclpy
 import rclpy.context
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.executors import ExternalShutdownException
 from rclpy.parameter import Parameter as RosParameter
+from rclpy.task import Future
 from rclpy.experimental.events_executor import EventsExecutor
 
 from cyl_msgs_util import qos
@@ -102,8 +104,36 @@ def _print_parameters(node_class, context) -> None:
         context.try_shutdown()
 
 
+def spin_until(executor, finished, timeout: float | None = None, every=None, period: float = 0.05) -> bool:
+    """Spin ``executor`` until ``finished`` -- a Future (spun in C++ until it completes) or a callable that
+    returns True -- or the executor's context shuts down; ``every()`` is called about every ``period`` s.
+
+    The one spin loop of the workbench's nodes and runners. True once finished; False when ``timeout`` s (wall
+    time) passed or the context shut down first."""
+    deadline = None if timeout is None else time.monotonic() + timeout
+    future = finished if isinstance(finished, Future) else None
+    done = future.done if future is not None else finished
+    while not done():
+        if not executor.context.ok() or (deadline is not None and time.monotonic() > deadline):
+            return False
+        if future is not None:
+            executor.spin_until_future_complete(future, timeout_sec=period)
+        else:
+            executor.spin_once(timeout_sec=period)
+        if every is not None:
+            every()
+    return True
+
+
+def end(finished: Future, status: int = 0) -> None:
+    """Complete a node's ``finished`` future with the exit ``status``, unless it already ended."""
+    if not finished.done():
+        finished.set_result(status)
+
+
 def run_node(node_class, args=None) -> int:
-    """``main`` of a node executable: init, build, spin on an EventsExecutor until done or Ctrl-C; exit status.
+    """``main`` of a node executable: init, build, spin on an EventsExecutor until the node's ``finished``
+    future completes (its result is the exit status) or Ctrl-C; a node without one spins until shut down.
 
     ``-h`` / ``--help`` (before ``--ros-args``) prints the node's description and parameters instead."""
     argv = sys.argv[1:] if args is None else list(args)
@@ -120,9 +150,8 @@ def run_node(node_class, args=None) -> int:
         node = node_class()
         executor = EventsExecutor()
         executor.add_node(node)
-        while rclpy.ok() and not getattr(node, 'done', False):
-            executor.spin_once(timeout_sec=0.1)
-        return getattr(node, 'exit_status', 0)
+        finished = getattr(node, 'finished', None) or Future()
+        return finished.result() if spin_until(executor, finished, period=0.1) else 0
     except ConfigurationError as error:
         print(f'{node_class.__name__}: error: {error}', file=sys.stderr)
         return EXIT_CONFIG_ERROR

@@ -19,10 +19,10 @@ from rclpy.context import Context
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.task import Future
 
-from cyl_msgs_util.bag_reader import message_class
-from cyl_msgs_util.bag_reader import bag_info, read_bag
-from cyl_msgs_util.node_support import ConfigurationError, declare, run_node
+from cyl_msgs_util.bag_reader import bag_info, message_class, read_bag
+from cyl_msgs_util.node_support import ConfigurationError, declare, end, run_node, spin_until
 from cyl_msgs_util.recorder_node import topic_qos
 
 TICK_PERIOD = 0.001   # s of wall time between checks for due messages
@@ -32,7 +32,8 @@ START_DELAY = 0.5     # s of wall time from creating the publishers to the first
 class PlayerNode(Node):
     """Thin shell around ``bag_reader.read_bag``: one publisher per recorded topic, raw bytes republished.
 
-    ``counts`` holds the messages published per topic; ``done`` is set after the last one (unless ``loop``).
+    ``counts`` holds the messages published per topic; ``finished`` completes after the last one (unless
+    ``loop``).
     """
 
     def __init__(self, **node_options):
@@ -67,10 +68,10 @@ class PlayerNode(Node):
                                          f'installed ({error})') from None
             self.publishers_by_topic[topic] = self.create_publisher(msg_type, topic, topic_qos(topic))
         self.counts = dict.fromkeys(self.topics, 0)
-        self.done = False
+        self.finished = Future()     #: completes after the last message (result: the exit status)
         if sum(recorded[topic]['message_count'] for topic in self.topics) == 0:
             self.get_logger().warning(f'nothing to replay in {self.bag}')
-            self.done = True
+            end(self.finished)
             return
         self.start(time.monotonic_ns() + round(start_delay * 1e9))
         # Wall clock: the player publishes /clock itself, so a timer on simulation time would never fire.
@@ -99,7 +100,7 @@ class PlayerNode(Node):
             self.start(now_ns)
         else:
             self.timer.cancel()
-            self.done = True
+            end(self.finished)
             self.get_logger().info(f'replayed {sum(self.counts.values())} messages from {self.bag}')
 
 
@@ -121,8 +122,7 @@ def replay(bag, rate: float = 1.0, topics=None, context: Context | None = None) 
         node = PlayerNode(context=context, parameter_overrides=overrides)
         executor = EventsExecutor(context=context)
         executor.add_node(node)
-        while context.ok() and not node.done:
-            executor.spin_once(timeout_sec=0.1)
+        spin_until(executor, node.finished, period=0.1)
         return dict(node.counts)
     finally:
         if executor is not None:

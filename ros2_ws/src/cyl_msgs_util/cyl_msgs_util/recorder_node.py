@@ -22,11 +22,12 @@ import time
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.task import Future
 
 from cyl_msgs_util import qos
 from cyl_msgs_util.bag_reader import message_class
 from cyl_msgs_util.bag_writer import DEFAULT_CHUNK_SIZE, BagWriter, OfferedQos
-from cyl_msgs_util.node_support import ConfigurationError, declare, run_node
+from cyl_msgs_util.node_support import ConfigurationError, declare, end, run_node
 
 #: Message type and publisher QoS of the workbench's own topics.
 WORKBENCH_TOPICS = {
@@ -79,7 +80,7 @@ class RecorderNode(Node):
     """Thin shell around ``bag_writer.BagWriter``: one raw subscription per topic, one bag per node.
 
     ``counts`` holds the messages written per topic. ``destroy_node`` (or ``close``) finalises the bag. A write
-    error (disk full) is logged and ends the node: ``done`` with ``exit_status`` ``EXIT_WRITE_ERROR``.
+    error (disk full) is logged and ends the node: ``finished`` completes with ``EXIT_WRITE_ERROR``.
     """
 
     def __init__(self, **node_options):
@@ -108,8 +109,8 @@ class RecorderNode(Node):
             raise ConfigurationError(f'parameter output: cannot record to {error.filename or self.output}: '
                                      f'{error.strerror or error}') from None
         self.counts: dict[str, int] = {}
-        self.done = self.closed = False
-        self.exit_status = 0
+        self.closed = False
+        self.finished = Future()     #: completes when recording ends (result: the exit status)
         self.undiscovered = [topic for topic in topics if topic not in WORKBENCH_TOPICS]
         for topic in topics:
             if topic in WORKBENCH_TOPICS:
@@ -149,7 +150,7 @@ class RecorderNode(Node):
             self.discovery_timer.cancel()
 
     def on_message(self, topic: str, serialized: bytes) -> None:
-        if self.done:
+        if self.finished.done():
             return
         try:
             # time.time_ns() reads CLOCK_REALTIME, rcl's RCL_SYSTEM_TIME: what rosbag2 logs without --use-sim-time.
@@ -164,19 +165,19 @@ class RecorderNode(Node):
     def fail(self, reason: str) -> None:
         """Log ``reason`` as an error, stop recording and end the node with a non-zero exit status."""
         self.get_logger().error(reason)
-        self.done = True
-        self.exit_status = EXIT_WRITE_ERROR
+        end(self.finished, EXIT_WRITE_ERROR)
 
     def close(self) -> None:
         """Finalise the bag (MCAP summary and footer, then metadata.yaml) and stop recording; idempotent."""
         if self.closed:
             return
-        self.closed = self.done = True
+        self.closed = True
         try:
             self.writer.close()
         except OSError as error:
             self.fail(f'cannot finalise bag {self.output}: {error}')
             return
+        end(self.finished)
         self.get_logger().info(f'recorded {sum(self.counts.values())} messages to {self.output}: '
                                + ', '.join(f'{topic} {count}' for topic, count in self.counts.items()))
 
@@ -194,9 +195,9 @@ def main(args=None):
         node = RecorderNode(**node_options)
 
         def stop(signum, frame):
-            # Only flag the end: run_node's spin loop sees it within 0.1 s and destroys the node, which closes
+            # Only end the run: run_node's spin loop returns within 0.1 s and destroys the node, which closes
             # the bag.
-            node.done = True
+            end(node.finished)
         # Replaces the handlers rclpy.init installed: they shut the context down and, for SIGINT, go on to
         # Python's KeyboardInterrupt, which can strike in the middle of a bag write.
         for signum in (signal.SIGINT, signal.SIGTERM):

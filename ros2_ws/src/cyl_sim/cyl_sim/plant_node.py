@@ -3,14 +3,10 @@
 Each /joint_states message is the state at its stamp t_k (simulation time); its effort is the torque applied over
 the period that ended there. A /joint_commands message answers the state with the same stamp.
 
-Modes (parameter ``mode``):
-- ``lockstep``: the plant advances one period only when the command stamped t_k has arrived, so a run is
-  deterministic and as fast as the graph allows. It re-publishes the state every ``resend_period`` s of wall time
-  until answered, and gives up with an error (exit status 1) after ``lockstep_timeout`` s without an answer.
-- ``free_running``: the plant steps on a wall timer at ``real_time_factor``. It applies the newest admitted command
-  (one answering a state at most ``command_timeout`` old) and holds it when none newer arrived in time; once the
-  newest admitted command answers a state older than ``command_timeout`` (simulation time) the watchdog applies
-  ``safe_action`` (``zero`` torque or nominal ``gravity`` compensation) until valid commands return.
+Parameter ``mode`` chooses the stepping policy (``cyl_sim.stepping``): ``lockstep`` advances one period when the
+command stamped t_k arrives (re-publishing the state every ``resend_period`` s until answered, failing after
+``lockstep_timeout`` s); ``free_running`` steps on a wall timer at ``real_time_factor``, holds the last command and
+applies ``safe_action`` (``zero`` or nominal ``gravity``) once commands are older than ``command_timeout``.
 
 The plant is the safety boundary (``cyl_sim.safety``): invalid, stale, future and duplicate commands are refused
 and counted, torques are clamped to ``torque_limit``, and leaving the workspace box or a non-finite state ends the
@@ -20,7 +16,6 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
@@ -30,16 +25,13 @@ from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import clock_msg, joint_state_msg, stamp_to_ns
 from cyl_msgs_util.node_support import ConfigurationError, Diagnostics, declare, guarded, run_node
 
-from .model import gravity_vector
-from .safety import CommandGate, SafetyLimits, StateOutOfBounds
+from .safety import SafetyLimits
 from .scenario_parameters import declare_scenario
-
-MODES = ('lockstep', 'free_running')
-SAFE_ACTIONS = ('zero', 'gravity')
+from .stepping import MODES, SAFE_ACTIONS, PlantStepper
 
 
 class PlantNode(Node):
-    """Thin shell around ``cyl_sim.integrator.Plant`` and ``cyl_sim.safety.CommandGate``."""
+    """Thin shell around ``cyl_sim.stepping.PlantStepper``: commands in, states and /clock out."""
 
     def __init__(self, **node_options):
         super().__init__('plant', **node_options)
@@ -78,32 +70,34 @@ class PlantNode(Node):
                                              'allowed vertical stroke [z_min, z_max] of q3 [m]', read_only=True)))
         except ValueError as error:
             raise ConfigurationError(str(error)) from None
-        self.gate = CommandGate(limits)
-        self.plant = self.scenario.make_plant()
-        self.applied_torque = np.zeros(3)
-        self.pending_torque = None       # free running: the latest admitted command, not yet applied
-        self.watchdog_active = False
-        self.started = self.state_published = self.done = False
+        self.stepper = PlantStepper(self.scenario, limits, self.mode, self.command_timeout, self.safe_action,
+                                    self.lockstep_timeout, self.resend_period)
+        self.started = False
         self.finished = Future()         #: completes when the run ends (result: the exit status)
-        self.exit_status = 0
-        self.failure = None
-        self.last_progress = time.monotonic()
         self.state_publisher = self.create_publisher(JointState, qos.JOINT_STATES, qos.CONTROL_QOS)
         self.clock_publisher = self.create_publisher(Clock, qos.CLOCK, qos.CLOCK_QOS)
         self.diagnostics = Diagnostics(self)
         self.create_subscription(JointState, qos.JOINT_COMMANDS, guarded(self, self.on_command), qos.CONTROL_QOS)
-        if self.mode == 'lockstep':
-            self.timer = self.create_timer(self.resend_period, guarded(self, self.lockstep_tick))
-        else:
-            self.timer = self.create_timer(period / self.real_time_factor, guarded(self, self.free_running_tick))
+        timer_period = self.resend_period if self.mode == 'lockstep' else period / self.real_time_factor
+        self.timer = self.create_timer(timer_period, guarded(self, self.on_timer))
         self.create_timer(1.0, guarded(self, self.report_status))
         self.get_logger().info(f'{self.mode} plant, scenario {self.scenario.name}: {self.scenario.num_ticks} ticks '
                                f'of {period * 1e3:g} ms')
 
+    @property
+    def plant(self):
+        """The integrator (``cyl_sim.integrator.Plant``) at the current state."""
+        return self.stepper.plant
+
+    @property
+    def failure(self) -> str | None:
+        """What ended the run with an error; None while running or after a complete run."""
+        return self.stepper.failure
+
     def start(self) -> None:
         """Begin the run (with ``autostart`` false): publish the initial state now."""
         self.started = True
-        self.last_progress = time.monotonic()
+        self.stepper.start(time.monotonic())
         self.publish_state()
 
     def publish_state(self) -> None:
@@ -117,97 +111,64 @@ class PlantNode(Node):
                                        f'{qos.JOINT_STATES} ({listening} so far)', throttle_duration_sec=5.0)
                 return
             self.started = True
-        self.state_published = True
+            self.stepper.start(time.monotonic())
         stamp = self.plant.time_ns
         self.clock_publisher.publish(clock_msg(stamp))
-        self.state_publisher.publish(joint_state_msg(stamp, self.plant.q, self.plant.dq, self.applied_torque))
+        self.state_publisher.publish(joint_state_msg(stamp, self.plant.q, self.plant.dq,
+                                                     self.stepper.applied_torque))
 
     def on_command(self, msg: JointState) -> None:
-        if self.done:
-            return
-        max_age = 0 if self.mode == 'lockstep' else round(self.command_timeout * 1e9)
-        torque, reason = self.gate.admit(self.plant.time_ns, stamp_to_ns(msg.header.stamp), msg.name, msg.effort,
-                                         max_age)
-        if reason is not None:
-            self.get_logger().warning(f'command refused ({reason}); refused so far: {dict(self.gate.refused)}',
-                                      throttle_duration_sec=1.0)
-            return
-        if self.mode == 'lockstep':
-            self.advance(torque)
-        else:
-            self.pending_torque = torque
+        watchdog = self.stepper.watchdog_active
+        publish, refusal = self.stepper.offer(time.monotonic(), stamp_to_ns(msg.header.stamp), msg.name,
+                                              msg.effort)
+        if refusal is not None:
+            self.get_logger().warning(f'command refused ({refusal}); refused so far: '
+                                      f'{dict(self.stepper.gate.refused)}', throttle_duration_sec=1.0)
+        self.react(publish, watchdog)
 
-    def advance(self, torque) -> None:
-        """Apply ``torque`` over one period and publish the new state; the last tick's command ends the run."""
-        if self.plant.tick >= self.scenario.num_ticks:
-            self.finish()
-            return
-        try:
-            self.plant.step(torque)
-            self.applied_torque = torque
-            self.gate.check_state(self.plant.time_ns / 1e9, self.plant.q, self.plant.dq)
-        except (FloatingPointError, StateOutOfBounds) as error:
-            self.publish_state()
-            self.finish(failure=str(error))
-            return
-        self.last_progress = time.monotonic()
-        self.publish_state()
-
-    def lockstep_tick(self) -> None:
-        """Resend a state unanswered for ``resend_period``; stop with an error after ``lockstep_timeout``."""
-        waited = time.monotonic() - self.last_progress
+    def on_timer(self) -> None:
+        """Lockstep: resend an unanswered state, or time out; free running: one step."""
         if not self.started:
-            self.last_progress = time.monotonic()
-            self.publish_state()
-        elif waited > self.lockstep_timeout:
-            self.finish(failure=f'no command answered the state at t = {self.plant.time_ns / 1e9:g} s within '
-                                f'{self.lockstep_timeout:g} s (lockstep_timeout)')
-        elif waited >= self.resend_period:
-            self.publish_state()
-
-    def free_running_tick(self) -> None:
-        """Wall-timer step: the command that answered the current state, else the last one held, else the watchdog."""
-        if not self.state_published:
             self.publish_state()
             return
-        if self.pending_torque is not None:
-            torque, self.pending_torque = self.pending_torque, None
-            self.set_watchdog(False)
-        elif self.plant.time_ns - (self.gate.last_admitted_stamp or 0) > self.command_timeout * 1e9:
-            self.set_watchdog(True)
-            torque = gravity_vector(self.scenario.nominal) if self.safe_action == 'gravity' else np.zeros(3)
-        else:
-            torque = self.applied_torque
-        self.advance(torque)
+        watchdog = self.stepper.watchdog_active
+        self.react(self.stepper.on_timer(time.monotonic()), watchdog)
 
-    def set_watchdog(self, active: bool) -> None:
-        if active == self.watchdog_active:
-            return
-        self.watchdog_active = active
-        if active:
+    def react(self, publish: bool, watchdog_before: bool) -> None:
+        """Publish the state, report a watchdog change and end the run, as the stepper's last call asks."""
+        if publish:
+            self.publish_state()
+        if self.stepper.watchdog_active != watchdog_before:
+            self.report_watchdog()
+        if self.stepper.done and not self.finished.done():
+            self.finish()
+
+    def report_watchdog(self) -> None:
+        if self.stepper.watchdog_active:
             self.get_logger().warning(f'no valid command for {self.command_timeout:g} s: applying {self.safe_action}')
             self.diagnostics.report(Diagnostics.WARN, f'watchdog: no valid command, {self.safe_action} torque',
-                                    time_ns=self.plant.time_ns, last_command_ns=self.gate.last_admitted_stamp)
+                                    time_ns=self.stepper.watchdog_since_ns,
+                                    last_command_ns=self.stepper.gate.last_admitted_stamp)
         else:
             self.get_logger().info('valid commands again: watchdog released')
             self.diagnostics.report(Diagnostics.OK, 'commands resumed', time=self.plant.time_ns / 1e9)
 
     def report_status(self) -> None:
+        gate = self.stepper.gate
         level, message = ((Diagnostics.ERROR, self.failure) if self.failure else
-                          (Diagnostics.WARN, 'watchdog active') if self.watchdog_active else (Diagnostics.OK, 'ok'))
-        self.diagnostics.report(level, message, time=self.plant.time_ns / 1e9, saturated=self.gate.saturated,
-                                **{f'refused_{reason}': count for reason, count in self.gate.refused.items()})
+                          (Diagnostics.WARN, 'watchdog active') if self.stepper.watchdog_active
+                          else (Diagnostics.OK, 'ok'))
+        self.diagnostics.report(level, message, time=self.plant.time_ns / 1e9, saturated=gate.saturated,
+                                **{f'refused_{reason}': count for reason, count in gate.refused.items()})
 
-    def finish(self, failure: str | None = None) -> None:
-        """End the run, with an error (exit status 1) when ``failure`` says what went wrong."""
-        self.done = True
+    def finish(self) -> None:
+        """End the run: the ``finished`` future's result is the exit status (1 after a failure)."""
         self.timer.cancel()
-        self.finished.set_result(0 if failure is None else 1)
-        if failure is None:
+        self.finished.set_result(0 if self.failure is None else 1)
+        if self.failure is None:
             self.get_logger().info(f'run complete at t = {self.plant.time_ns / 1e9:g} s')
             return
-        self.failure, self.exit_status = failure, 1
-        self.get_logger().error(failure)
+        self.get_logger().error(self.failure)
         self.report_status()
 
 

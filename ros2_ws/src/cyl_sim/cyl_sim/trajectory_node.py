@@ -9,11 +9,12 @@ from __future__ import annotations
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.task import Future
 from trajectory_msgs.msg import JointTrajectory
 
 from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import desired_window_msg
-from cyl_msgs_util.node_support import declare, guarded, on_sim_time, run_node
+from cyl_msgs_util.node_support import declare, end, guarded, on_sim_time, run_node
 
 from .integrator import seconds
 from .scenario_parameters import declare_scenario
@@ -31,7 +32,7 @@ class TrajectoryNode(Node):
                               minimum=1e-4, maximum=1.0, read_only=True)
         self.publisher = self.create_publisher(JointTrajectory, qos.DESIRED, qos.DESIRED_QOS)
         self.next_tick = 0
-        self.done = False
+        self.finished = Future()     #: completes once the run's last point is published and due
         self.publish_window()
         # a wall-clock timer: a simulation-time timer would not fire before /clock arrives
         self.create_timer(poll_period, guarded(self, self.publish_due), clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -51,7 +52,7 @@ class TrajectoryNode(Node):
         while self.next_tick <= self.scenario.num_ticks and tick >= self.next_tick - self.window // 2:
             self.publish_window()
         if tick >= self.scenario.num_ticks:
-            self.done = True
+            end(self.finished)
 
 
 def main(args=None):
