@@ -6,8 +6,8 @@ import sys
 import numpy as np
 import pytest
 
-from cyl_control.batch import (Instance, StreamingMetrics, format_sweep_table, grid, run_batch,
-                               sample)
+from cyl_control.batch import (BATCH_CLASSES, Instance, StreamingMetrics, batch_controller,
+                               format_sweep_table, grid, run_batch, sample)
 from cyl_control.cli import main
 from cyl_control.controllers import make_controller
 from cyl_control.engine import run_offline
@@ -63,6 +63,24 @@ def test_every_instance_equals_its_offline_run(scenario, batch, index):
         np.testing.assert_allclose(getattr(actual, name), getattr(expected, name), rtol=0, atol=1e-9, err_msg=name)
     assert_metrics_close(batch.metrics[index], expected.metrics())
     assert batch.finite[index]
+
+
+@pytest.mark.parametrize('name', BATCH_CLASSES)
+def test_every_batched_controller_is_its_scalar_law_per_column(scenario, name):
+    varied = {'robust': [{'k': 0.5}, {'k': 1.0}, {'k': 2.0, 'c': 12.0}],
+              'pid': [{'kp': 10.0}, {'kp': 20.0, 'ki': 0.0}, {'kd': 40.0}]}[name]
+    controllers = [make_controller(name, scenario, **params) for params in varied]
+    batched = batch_controller(scenario, controllers)
+    rng = np.random.default_rng(7)
+    q, dq = rng.normal(size=(3, 3)), rng.normal(size=(3, 3))
+    q_d, dq_d, ddq_d = scenario.trajectory.sample(0.1)
+    for tick in range(3):                        # state, as the PID integral, kept per column
+        t = 0.1 + tick * scenario.period
+        torque = batched.torque(t, q, dq, q_d[:, None], dq_d[:, None], ddq_d[:, None])
+        assert torque.shape == (3, len(controllers))
+        for column, controller in enumerate(controllers):
+            expected = controller.compute(t, q[:, column], dq[:, column], q_d, dq_d, ddq_d)
+            np.testing.assert_allclose(torque[:, column], expected, rtol=1e-12, atol=1e-12)
 
 
 def test_streamed_metrics_equal_compute_metrics(scenario, batch):

@@ -22,6 +22,9 @@ many processes.
     from cyl_control.batch import grid, run_batch
     result = run_batch(load_scenario('paper'), grid(mass_scale=[1.0, 1.2], k=[0.5, 1, 2], c=[10, 15]))
     result.rows()      # one dict per instance: controller, mode, k, c, mass_scale, finite, saturated, metrics
+
+The batched controllers (``BATCH_CLASSES``) are ``BatchController`` subclasses of the scalar
+classes, every one built as ``cls(scenario, size, **constants)`` by ``batch_controller``.
 """
 from __future__ import annotations
 
@@ -41,7 +44,6 @@ from .controllers.robust import RobustController
 from .engine import RunRecord
 from .metrics import METRIC_KEYS, SETTLING_THRESHOLD, compute_metrics
 
-BATCH_CONTROLLERS = ('robust', 'pid')
 DEFAULT_CHUNK = 8192
 
 
@@ -78,26 +80,37 @@ def sample(count: int, mass_range=(0.8, 1.2), seed: int = 0, k=(None,), c=(None,
     return grid([float(s) for s in scales], k, c, mode)
 
 
-class BatchRobust(RobustController):
-    """``RobustController`` over a batch of one mode: its constants are (B,) arrays, its signals (3, B); the law
-    is the scalar controller's own, run on the three (B,) rows."""
+class BatchController:
+    """Mixin of the batched controllers, listed before the scalar class it batches
+    (``class BatchPid(BatchController, PidController)``): that class's constants as (B,) arrays
+    (a string constant one value for the batch), its signals (3, B) arrays.
+
+    Built as ``cls(scenario, size, **constants)``; ``size`` (B) is set before the scalar
+    ``__init__`` runs, so a ``reset`` sizing internal state by it works from construction on.
+    """
+
+    def __init__(self, scenario, size: int, **constants):
+        self.size = size
+        super().__init__(scenario, **constants)
+
+
+class BatchRobust(BatchController, RobustController):
+    """``RobustController`` over a batch of one mode; the law is the scalar controller's own,
+    run on the three (B,) rows."""
 
     def torque(self, t, q, dq, q_d, dq_d, ddq_d):
         return np.array(super().torque(t, q, dq, q_d, dq_d, ddq_d))
 
 
-class BatchPid(PidController):
+class BatchPid(BatchController, PidController):
     """``PidController`` (its ``torque`` unchanged) with (B,) gains and a (3, B) error integral."""
-
-    def __init__(self, scenario, size: int, **gains):
-        self.size = size
-        super().__init__(scenario, **gains)
 
     def reset(self) -> None:
         self.error_integral = np.zeros((3, self.size))
 
 
-BATCH_CLASSES = {'robust': BatchRobust, 'pid': BatchPid}
+BATCH_CLASSES = {cls.name: cls for cls in (BatchRobust, BatchPid)}
+BATCH_CONTROLLERS = tuple(BATCH_CLASSES)
 
 
 def batch_controller(scenario, controllers: list):
@@ -114,8 +127,7 @@ def batch_controller(scenario, controllers: list):
             values[name] = value
         else:
             values[name] = np.array([c.values[name] for c in controllers], dtype=float)
-    cls = BATCH_CLASSES[first.name]
-    return cls(scenario, len(controllers), **values) if cls is BatchPid else cls(scenario, **values)
+    return BATCH_CLASSES[first.name](scenario, len(controllers), **values)
 
 
 class StreamingMetrics:
