@@ -269,7 +269,7 @@ def bench_batch(args, results, samples):
     for index, instance in enumerate(check):
         own = load_scenario(short.config | instance.scenario_overrides())
         alone = run_offline(own, make_controller(instance.controller, own, **instance.params))
-        mine = batch.record(index)
+        mine = batch.record.instance(index)
         deviation = max(deviation, *(float(np.max(np.abs(getattr(mine, n) - getattr(alone, n))))
                                      for n in ('q', 'dq', 'tau')))
     results['details']['batch'] = {

@@ -10,7 +10,7 @@ from cyl_control.batch import (BATCH_CLASSES, Instance, StreamingMetrics, batch_
                                format_sweep_table, grid, run_batch, sample)
 from cyl_control.cli import main
 from cyl_control.controllers import make_controller
-from cyl_control.engine import run_offline
+from cyl_control.engine import RunRecord, run_offline
 from cyl_control.metrics import METRIC_KEYS, compute_metrics
 from cyl_sim.safety import SafetyLimits
 from cyl_sim.scenario import load_scenario
@@ -57,12 +57,70 @@ def batch(scenario):
 @pytest.mark.parametrize('index', range(len(INSTANCES)))
 def test_every_instance_equals_its_offline_run(scenario, batch, index):
     expected = alone(scenario, INSTANCES[index])
-    actual = batch.record(index)
+    actual = batch.record.instance(index)
     np.testing.assert_array_equal(actual.time, expected.time)
     for name in STATES:
         np.testing.assert_allclose(getattr(actual, name), getattr(expected, name), rtol=0, atol=1e-9, err_msg=name)
     assert_metrics_close(batch.metrics[index], expected.metrics())
     assert batch.finite[index]
+
+
+def test_batch_record_axes(scenario, batch):
+    record, ticks = batch.record, scenario.num_ticks + 1
+    assert record.batch_size == len(INSTANCES)
+    assert record.time.shape == (ticks,)
+    np.testing.assert_array_equal(record.time, batch.time)
+    for name in STATES:
+        assert getattr(record, name).shape == (len(INSTANCES), ticks, 3), name
+    np.testing.assert_array_equal(record.error, record.q_d - record.q)
+    run = alone(scenario, INSTANCES[0])
+    assert run.batch_size is None and run.time.shape == (ticks,)
+    assert all(getattr(run, name).shape == (ticks, 3) for name in STATES)
+    assert run.error.shape == (ticks, 3)
+
+
+def test_instance_is_one_run_of_the_batch_record(scenario, batch):
+    record = batch.record
+    for index in (0, len(INSTANCES) - 1, -1):
+        run = record.instance(index)
+        assert run.batch_size is None
+        np.testing.assert_array_equal(run.time, record.time)
+        for name in STATES:
+            np.testing.assert_array_equal(getattr(run, name), getattr(record, name)[index])
+        np.testing.assert_array_equal(run.error, record.error[index])
+    with pytest.raises(ValueError, match='no instances'):
+        record.instance(0).instance(0)
+
+
+def test_batch_record_metrics_are_the_per_run_metrics(batch):
+    record = batch.record
+    metrics = record.metrics()
+    assert isinstance(metrics, list) and len(metrics) == len(INSTANCES)
+    assert metrics == [compute_metrics(record.time, record.q_d[i] - record.q[i], record.tau[i])
+                       for i in range(len(INSTANCES))]
+    assert metrics == batch.metrics
+
+
+def test_chunks_and_workers_assemble_the_same_record(scenario):
+    brief = short(scenario, 0.3)
+    whole = run_batch(brief, INSTANCES, record=True).record
+    for options in ({'chunk': 4}, {'chunk': 2, 'workers': 2}):
+        assembled = run_batch(brief, INSTANCES, record=True, **options).record
+        for name in ('time',) + STATES:
+            np.testing.assert_array_equal(getattr(assembled, name), getattr(whole, name), err_msg=name)
+
+
+@pytest.mark.parametrize('time_shape, signal_shapes', [
+    ((11,), [(10, 3)] * 6),                      # one tick short
+    ((11,), [(4, 11, 3)] * 5 + [(3, 11, 3)]),    # batch sizes differ
+    ((11,), [(11, 3)] * 5 + [(2, 11, 3)]),       # one run's and a batch's signals mixed
+    ((1, 11), [(11, 3)] * 6),                    # time not (N+1,)
+    ((11,), [(2, 2, 11, 3)] * 6),                # a fourth axis
+])
+def test_record_refuses_disagreeing_axes(time_shape, signal_shapes):
+    signals = {name: np.zeros(shape) for name, shape in zip(STATES, signal_shapes)}
+    with pytest.raises(ValueError, match=r'time \(N\+1,\) and every signal'):
+        RunRecord(time=np.zeros(time_shape), **signals)
 
 
 @pytest.mark.parametrize('name', BATCH_CLASSES)
@@ -85,7 +143,7 @@ def test_every_batched_controller_is_its_scalar_law_per_column(scenario, name):
 
 def test_streamed_metrics_equal_compute_metrics(scenario, batch):
     streamed = run_batch(scenario, INSTANCES)
-    assert streamed.records is None
+    assert streamed.record is None
     for index in range(len(INSTANCES)):
         assert_metrics_close(streamed.metrics[index], batch.metrics[index], rtol=1e-12)
 
@@ -119,9 +177,10 @@ def test_torque_clamp_as_the_offline_engine(scenario):
     result = run_batch(scenario, instances, record=True, limits=limits)
     for index, instance in enumerate(instances):
         expected = alone(scenario, instance, limits)
-        np.testing.assert_allclose(result.record(index).q, expected.q, rtol=0, atol=1e-9)
-        np.testing.assert_allclose(result.record(index).tau, expected.tau, rtol=0, atol=1e-9)
-    over = np.abs(result.records['tau'][:, :-1]) > np.array(limits.torque_limit)   # tau_N is not applied
+        run = result.record.instance(index)
+        np.testing.assert_allclose(run.q, expected.q, rtol=0, atol=1e-9)
+        np.testing.assert_allclose(run.tau, expected.tau, rtol=0, atol=1e-9)
+    over = np.abs(result.record.tau[:, :-1]) > np.array(limits.torque_limit)   # tau_N not applied
     np.testing.assert_array_equal(result.saturated, over.any(axis=2).sum(axis=1))
     assert np.all(result.saturated > 0)
 

@@ -13,6 +13,10 @@ for arrays: the plant is ``Manipulator.joint_acceleration`` with per-instance ma
 arrays), the robust law is ``RobustController.torque`` (written per component) with the derived constants of
 ``robust_bounds`` (through ``from_scenario``), and PID is ``PidController.torque``; both unchanged.
 
+Those axes stay inside the engine; what leaves it has the axes of ``engine.RunRecord``: with
+``record=True`` the result's ``record`` is one RunRecord of the batch, signals (B, N+1, 3), and
+``record.instance(i)`` is instance i's run.
+
 Metrics are accumulated tick by tick (``StreamingMetrics``: the definitions of ``metrics.compute_metrics``, tested
 equal to it on recorded runs); with ``record=True`` the whole run is kept and ``compute_metrics`` itself is used.
 Instances are integrated in chunks of ``chunk`` instances (default 8192, the fastest of the sizes 4096-24576
@@ -42,7 +46,7 @@ from .controllers import make_controller
 from .controllers.pid import PidController
 from .controllers.robust import RobustController
 from .engine import RunRecord
-from .metrics import METRIC_KEYS, SETTLING_THRESHOLD, compute_metrics
+from .metrics import METRIC_KEYS, SETTLING_THRESHOLD
 
 DEFAULT_CHUNK = 8192
 
@@ -212,18 +216,12 @@ class BatchResult:
     finite: np.ndarray            #: (B,) bool: the state stayed finite (else its metrics are meaningless)
     saturated: np.ndarray         #: (B,) ticks at which the torque limit clamped the command
     wall_time: float              #: seconds spent integrating (controllers, plant, metrics)
-    records: dict | None = None   #: with record=True: 'q', 'dq', 'q_d', 'dq_d', 'ddq_d', 'tau' arrays (B, N+1, 3)
+    record: RunRecord | None = None   #: with record=True: every run, (B, N+1, 3); else None
 
     @property
     def plant_steps_per_s(self) -> float:
         """Instances x control ticks integrated per wall second."""
         return len(self.instances) * (len(self.time) - 1) / self.wall_time
-
-    def record(self, index: int) -> RunRecord:
-        """Instance ``index``'s run as the offline engine's RunRecord (needs record=True)."""
-        if self.records is None:
-            raise ValueError('run_batch(record=True) keeps the runs; this batch was run without')
-        return RunRecord(time=self.time, **{name: values[index] for name, values in self.records.items()})
 
     def rows(self) -> list:
         """One dict per instance: controller, mode, k, c (the values used, defaults included), mass_scale (the
@@ -271,8 +269,11 @@ def _step(acceleration, X, torque, t0: float, h: float, substeps: int):
     return np.stack(state)
 
 
-def _run_chunk(scenario, masses, groups, limits, count, record, progress=None, done=0, total=0):
-    size = len(masses)
+def _run_chunk(scenario, masses, groups, limits, time_axis, record, progress=None, done=0,
+               total=0):
+    """(StreamingMetrics.result arrays, finite (B,), saturated (B,), the chunk's RunRecord or
+    None) of the instances of true masses ``masses`` x nominal, ticks at ``time_axis`` [s]."""
+    size, count = len(masses), len(time_axis)
     nominal = scenario.nominal
     J13, m2, m3 = nominal.J13 * masses, nominal.m2 * masses, nominal.m3 * masses   # ManipulatorParameters.scaled
     plant = Manipulator(LumpedParameters(J13=J13, radial_mass=m2 + 4.0 * m3, m3=m3, g=nominal.g),
@@ -282,13 +283,12 @@ def _run_chunk(scenario, masses, groups, limits, count, record, progress=None, d
     limit = np.asarray(limits.torque_limit, dtype=float)[:, None]
     saturated = np.zeros(size, dtype=np.int64)
     metrics = StreamingMetrics(size)
-    recorded = {name: np.empty((count, 3, size)) for name in ('q', 'dq', 'q_d', 'dq_d', 'ddq_d', 'tau')} \
-        if record else None
-    period_ns, substeps = scenario.period_ns, scenario.substeps
-    h = seconds(period_ns) / substeps
+    # while integrating: (N+1, 3, B) buffers, each tick's (3, B) signals stored contiguously
+    recorded = {name: np.empty((count, 3, size)) for name in RunRecord.SIGNALS} if record else None
+    substeps = scenario.substeps
+    h = seconds(scenario.period_ns) / substeps
     sample = scenario.trajectory.sample
-    for k in range(count):
-        t = seconds(k * period_ns)
+    for k, t in enumerate(time_axis.tolist()):
         q, dq = X[:3], X[3:]
         q_d, dq_d, ddq_d = (v[:, None] for v in sample(t))
         if len(groups) == 1:
@@ -308,7 +308,9 @@ def _run_chunk(scenario, masses, groups, limits, count, record, progress=None, d
         if progress is not None and k % 1000 == 0:
             progress(done + size * k, total)
     finite = np.all(np.isfinite(X), axis=0)
-    return metrics.result(scenario.period_ns), finite, saturated, recorded
+    chunk_record = None if not record else RunRecord(
+        time=time_axis, **{name: values.transpose(2, 0, 1) for name, values in recorded.items()})
+    return metrics.result(scenario.period_ns), finite, saturated, chunk_record
 
 
 def _chunk_groups(scenario, controllers, keys, members) -> list:
@@ -335,11 +337,13 @@ def run_batch(scenario, instances, record: bool = False, limits: SafetyLimits = 
               chunk: int = DEFAULT_CHUNK, progress=None, workers: int = 1) -> BatchResult:
     """Integrate every instance of ``instances`` (see ``Instance``, ``grid``, ``sample``) on ``scenario``.
 
-    ``record`` keeps every tick of every instance (memory (B, N+1, 3) x 6 floats: for small batches) and takes
-    the metrics from ``compute_metrics``; otherwise they are streamed. ``progress(instance_ticks_done, total)``
-    is called every 1000 ticks (with ``workers`` > 1: after each chunk). A non-finite state does not stop the
-    batch: that instance is ``finite`` False. ``workers`` > 1 integrates the chunks in that many processes
-    (spawned, then warmed up before the clock of ``wall_time`` starts); the results are the same.
+    ``record`` keeps every tick of every instance as the result's ``record``, a RunRecord with
+    (B, N+1, 3) signals (memory 6 x B x (N+1) x 3 floats: for small batches), and takes the
+    metrics from its ``metrics()``; otherwise they are streamed.
+    ``progress(instance_ticks_done, total)`` is called every 1000 ticks (with ``workers`` > 1:
+    after each chunk). A non-finite state does not stop the batch: that instance is ``finite``
+    False. ``workers`` > 1 integrates the chunks in that many processes (spawned, then warmed up
+    before the clock of ``wall_time`` starts); the results are the same.
     """
     instances = list(instances)
     if not instances:
@@ -356,13 +360,14 @@ def run_batch(scenario, instances, record: bool = False, limits: SafetyLimits = 
     keys = [(c.name, c.values.get('mode', '')) for c in controllers]
     order = sorted(range(len(instances)), key=lambda i: keys[i])
     count = scenario.num_ticks + 1
+    time_axis = np.array([seconds(k * scenario.period_ns) for k in range(count)])
     size = len(instances)
     chunk = min(int(chunk), -(-size // int(workers)))
     jobs = []
     for start in range(0, size, chunk):
         members = order[start:start + chunk]
         jobs.append((members, (scenario, scales[members], _chunk_groups(scenario, controllers, keys, members),
-                               limits, count, record)))
+                               limits, time_axis, record)))
     total = size * (count - 1)
     if workers == 1:
         started = time.perf_counter()
@@ -384,23 +389,19 @@ def run_batch(scenario, instances, record: bool = False, limits: SafetyLimits = 
                     progress(done, total)
             wall_time = time.perf_counter() - started
     metric_arrays, finite, saturated = {}, np.empty(size, bool), np.empty(size, np.int64)
-    records = {} if record else None
-    for (members, _), (arrays, chunk_finite, chunk_saturated, recorded) in zip(jobs, outputs):
+    signals = {name: np.empty((size, count, 3)) for name in RunRecord.SIGNALS} if record else None
+    for (members, _), (arrays, chunk_finite, chunk_saturated, chunk_record) in zip(jobs, outputs):
         for key, value in arrays.items():
             metric_arrays.setdefault(key, np.empty(value.shape[:-1] + (size,)))[..., members] = value
         finite[members], saturated[members] = chunk_finite, chunk_saturated
         if record:
-            for name, value in recorded.items():
-                records.setdefault(name, np.empty((size, count, 3)))[members] = value.transpose(2, 0, 1)
-    time_axis = np.array([seconds(k * scenario.period_ns) for k in range(count)])
-    if record:
-        metrics = [compute_metrics(time_axis, records['q_d'][i] - records['q'][i], records['tau'][i])
-                   for i in range(size)]
-    else:
-        metrics = _metric_dicts(metric_arrays, size)
+            for name, values in signals.items():
+                values[members] = getattr(chunk_record, name)
+    batch_record = RunRecord(time=time_axis, **signals) if record else None
+    metrics = batch_record.metrics() if record else _metric_dicts(metric_arrays, size)
     return BatchResult(instances=instances, mass_scales=scales, values=[dict(c.values) for c in controllers],
                        time=time_axis, metrics=metrics, finite=finite, saturated=saturated,
-                       wall_time=wall_time, records=records)
+                       wall_time=wall_time, record=batch_record)
 
 
 def format_sweep_table(rows: list) -> str:

@@ -8,6 +8,7 @@ the same core objects.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -19,23 +20,57 @@ from .metrics import compute_metrics
 
 @dataclass
 class RunRecord:
-    """Samples of one run at every control tick, arrays of shape (N+1,) or (N+1, 3)."""
+    """Samples at every control tick k = 0..N (t_k = k h) of one run, or of a batch of B runs.
 
-    time: np.ndarray   #: t_k [s]
+    Axes: ``time`` is (N+1,) [s] in both cases. Every signal is (N+1, 3) (tick, joint) for one
+    run and (B, N+1, 3) (instance, tick, joint) for a batch; ``batch_size`` is None, or B, and
+    ``instance(i)`` is run i's own record. Joints in joint1..3 order: q [rad, m, m], dq [rad/s,
+    m/s, m/s], the desired q_d, dq_d, ddq_d (units of q, dq and per s^2), and tau [N m, N, N],
+    the torque computed at t_k and applied over [t_k, t_k+1).
+    """
+
+    SIGNALS: ClassVar[tuple] = ('q', 'dq', 'q_d', 'dq_d', 'ddq_d', 'tau')
+
+    time: np.ndarray
     q: np.ndarray
     dq: np.ndarray
     q_d: np.ndarray
     dq_d: np.ndarray
     ddq_d: np.ndarray
-    tau: np.ndarray    #: torque computed at t_k and applied over [t_k, t_k+1)
+    tau: np.ndarray
+
+    def __post_init__(self):
+        """ValueError unless the tick (and batch) axes agree; the joint axis is left as given."""
+        shapes = [np.shape(getattr(self, name)) for name in self.SIGNALS]
+        leading = shapes[0][:-1]            # (N+1,) or (B, N+1)
+        if np.ndim(self.time) != 1 or len(leading) not in (1, 2) \
+                or leading[-1] != len(self.time) or any(shape[:-1] != leading for shape in shapes):
+            named = ', '.join(f'{name} {shape}' for name, shape in zip(self.SIGNALS, shapes))
+            raise ValueError('a record needs time (N+1,) and every signal (N+1, 3) or '
+                             f'(B, N+1, 3); got time {np.shape(self.time)}, {named}')
+
+    @property
+    def batch_size(self) -> int | None:
+        """B of a batch's record; None for one run's."""
+        return len(self.q) if np.ndim(self.q) == 3 else None
+
+    def instance(self, index: int) -> 'RunRecord':
+        """Run ``index`` of a batch's record as one run's record (views of these arrays)."""
+        if self.batch_size is None:
+            raise ValueError("one run's record has no instances; instance() needs a batch's")
+        signals = {name: getattr(self, name)[index] for name in self.SIGNALS}
+        return RunRecord(time=self.time, **signals)
 
     @property
     def error(self) -> np.ndarray:
-        """e = q_d - q (Eq. 10)."""
+        """e = q_d - q (Eq. 10), shaped as the signals."""
         return self.q_d - self.q
 
-    def metrics(self) -> dict:
-        return compute_metrics(self.time, self.error, self.tau)
+    def metrics(self):
+        """``compute_metrics`` of one run: a dict; of a batch: a list of one per instance."""
+        if self.batch_size is None:
+            return compute_metrics(self.time, self.error, self.tau)
+        return [self.instance(i).metrics() for i in range(self.batch_size)]
 
 
 def run_offline(scenario, controller, progress=None, limits: SafetyLimits = SafetyLimits(), plant=None) -> RunRecord:
@@ -49,7 +84,7 @@ def run_offline(scenario, controller, progress=None, limits: SafetyLimits = Safe
     gate = CommandGate(limits)
     controller.reset()
     count = scenario.num_ticks + 1
-    names = ('q', 'dq', 'q_d', 'dq_d', 'ddq_d', 'tau')
+    names = RunRecord.SIGNALS
     rows, times = [], []
     sample, compute = scenario.trajectory.sample, controller.compute
     for k in range(count):
