@@ -1,13 +1,15 @@
-"""Bag stack comparison: ``cyl_msgs_util.bag_writer.BagWriter`` against rosbags' rosbag2 Writer (MCAP).
+"""Bag stack: ``cyl_msgs_util.bag_writer.BagWriter`` against rosbags' rosbag2 Writer (MCAP).
 
-A realistic 10 s, 1 kHz recording: 10 000 /joint_states, 10 000 /joint_commands (sensor_msgs/JointState),
-10 000 /clock and 10 /desired windows (trajectory_msgs/JointTrajectory) of 1 000 points, as exact CDR bytes
-(rosbags' serialiser, as a raw subscription receives them). For each writer and chunk compression it reports
-write throughput [messages/s, up to the closed bag], bag directory size [bytes], the chunk compression and chunk
-count in the MCAP summary, and what a SIGKILL leaves: a child process writes 25 000 of the 30 010 messages, waits
-and is killed; the file is then read with the mcap library (seeking reader, then a linear record scan), with
-rosbags' AnyReader and with ``cyl_msgs_util.bag_reader.read_bag``. Finally it times decoding every message of the
-bag with rosbags' ``Typestore.deserialize_cdr`` and with ``rclpy.serialization.deserialize_message``.
+A realistic 10 s, 1 kHz recording: 10 000 /joint_states, 10 000 /joint_commands
+(sensor_msgs/JointState), 10 000 /clock and 10 /desired windows (trajectory_msgs/JointTrajectory)
+of 1 000 points, as exact CDR bytes (rosbags' serialiser; a raw subscription receives the same
+length). For each writer and chunk compression it reports write throughput [messages/s, up to the
+closed bag], bag directory size [bytes], the chunk compression and chunk count in the MCAP summary,
+and what a SIGKILL leaves: a child process writes 25 000 of the 30 010 messages, waits and is
+killed; the file is then read with the mcap library (seeking reader, then a linear record scan),
+with rosbags' AnyReader and with ``cyl_msgs_util.bag_reader.read_bag``. Finally it times decoding
+every message of the bag with rosbags' ``Typestore.deserialize_cdr`` and with
+``rclpy.serialization.deserialize_message``.
 
 Usage: ``.venv/bin/python bench/bag_stack.py [--repeats 3]``; prints a JSON document.
 """
@@ -15,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import shutil
 import signal
 import statistics
@@ -40,8 +41,10 @@ TOPIC_TYPES = {
     '/clock': 'rosgraph_msgs/msg/Clock',
     '/desired': 'trajectory_msgs/msg/JointTrajectory',
 }
-# (writer, compression) pairs; rosbags' MCAP storage compresses chunks with zstd only (CompressionMode.STORAGE).
-VARIANTS = [('cyl', 'zstd'), ('cyl', 'lz4'), ('cyl', 'none'), ('rosbags', 'zstd'), ('rosbags', 'none')]
+# (writer, compression) pairs; rosbags' MCAP storage compresses chunks with zstd only
+# (CompressionMode.STORAGE).
+VARIANTS = [('cyl', 'zstd'), ('cyl', 'lz4'), ('cyl', 'none'),
+            ('rosbags', 'zstd'), ('rosbags', 'none')]
 
 
 def recording() -> list[tuple[str, int, bytes]]:
@@ -62,12 +65,16 @@ def recording() -> list[tuple[str, int, bytes]]:
     def window(ns):
         point = types['trajectory_msgs/msg/JointTrajectoryPoint']
         duration = types['builtin_interfaces/msg/Duration']
-        points = [point(positions=np.sin(np.arange(3.0) + k * 1e-3), velocities=np.cos(np.arange(3.0) + k),
+        joints = np.arange(3.0)
+        points = [point(positions=np.sin(joints + k * 1e-3), velocities=np.cos(joints + k),
                         accelerations=np.full(3, -k * 1e-3), effort=np.zeros(0),
                         time_from_start=duration(sec=k // 1000, nanosec=(k % 1000) * 1_000_000))
                   for k in range(WINDOW_POINTS)]
         return types['trajectory_msgs/msg/JointTrajectory'](
             header=header_msg(stamp=stamp(ns), frame_id=''), joint_names=JOINTS, points=points)
+
+    def serialize(topic, message) -> bytes:
+        return bytes(store.serialize_cdr(message, TOPIC_TYPES[topic]))
 
     start_ns = 1_700_000_000 * 1_000_000_000
     period_ns = 1_000_000_000 // RATE_HZ
@@ -76,15 +83,15 @@ def recording() -> list[tuple[str, int, bytes]]:
     for k in range(RATE_HZ * DURATION_S):
         ns = start_ns + k * period_ns
         if k % (RATE_HZ * DURATION_S // WINDOWS) == 0:
-            messages.append(('/desired', ns, store.serialize_cdr(window(ns), TOPIC_TYPES['/desired'])))
+            messages.append(('/desired', ns, serialize('/desired', window(ns))))
         q = np.array([np.sin(k * 1e-3), 0.3 + 1e-5 * k, 0.5])
         state = joint_state(ns, q, np.cos(q), np.array([0.1 * k, -2.5, 3.0]))
         command = joint_state(ns, empty, empty, np.array([1.0, 2.0, float(k)]))
-        messages.append(('/joint_states', ns, store.serialize_cdr(state, TOPIC_TYPES['/joint_states'])))
-        messages.append(('/joint_commands', ns + 1, store.serialize_cdr(command, TOPIC_TYPES['/joint_commands'])))
+        messages.append(('/joint_states', ns, serialize('/joint_states', state)))
+        messages.append(('/joint_commands', ns + 1, serialize('/joint_commands', command)))
         clock = types['rosgraph_msgs/msg/Clock'](clock=stamp(k * period_ns))
-        messages.append(('/clock', ns + 2, store.serialize_cdr(clock, TOPIC_TYPES['/clock'])))
-    return [(topic, ns, bytes(raw)) for topic, ns, raw in messages]
+        messages.append(('/clock', ns + 2, serialize('/clock', clock)))
+    return messages
 
 
 class CylWriter:
@@ -107,14 +114,14 @@ class RosbagsWriter:
     """rosbags.rosbag2.Writer, version 9, MCAP storage, Jazzy type store definitions and hashes."""
 
     def __init__(self, path: Path, compression: str):
-        from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness, QosReliability,
-                                        QosTime)
+        from rosbags.interfaces import (
+            Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
         from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
         from rosbags.typesys import Stores, get_typestore
         store = get_typestore(Stores.ROS2_JAZZY)
         infinite = QosTime(sec=9223372036, nsec=854775807)
-        qos = Qos(QosHistory.KEEP_LAST, 10, QosReliability.RELIABLE, QosDurability.VOLATILE, infinite,
-                  infinite, QosLiveliness.AUTOMATIC, infinite, False)
+        qos = Qos(QosHistory.KEEP_LAST, 10, QosReliability.RELIABLE, QosDurability.VOLATILE,
+                  infinite, infinite, QosLiveliness.AUTOMATIC, infinite, False)
         self.writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
         if compression == 'zstd':
             self.writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
@@ -143,12 +150,14 @@ def chunk_summary(bag: Path) -> dict:
     (mcap_file,) = bag.glob('*.mcap')
     with open(mcap_file, 'rb') as stream:
         chunks = make_reader(stream).get_summary().chunk_indexes
-    return {'chunks': len(chunks), 'chunk_compression': sorted({c.compression or 'none' for c in chunks}),
-            'mean_uncompressed_chunk_bytes': round(statistics.mean(c.uncompressed_size for c in chunks))}
+    return {'chunks': len(chunks),
+            'chunk_compression': sorted({chunk.compression or 'none' for chunk in chunks}),
+            'mean_uncompressed_chunk_bytes': round(
+                statistics.mean(chunk.uncompressed_size for chunk in chunks))}
 
 
 def write_bag(writer_name: str, compression: str, path: Path, messages) -> float:
-    """Write ``messages`` into a new bag at ``path``; return the wall time [s] up to the closed bag."""
+    """Write ``messages`` into a new bag at ``path``; return wall time [s] to the closed bag."""
     started = time.perf_counter()
     writer = WRITERS[writer_name](path, compression)
     for topic, ns, raw in messages:
@@ -175,7 +184,8 @@ def read_killed(bag: Path) -> dict:
 
     from cyl_msgs_util.bag_reader import read_bag
     (mcap_file,) = bag.glob('*.mcap')
-    result = {'file_bytes': mcap_file.stat().st_size, 'metadata_yaml': (bag / 'metadata.yaml').exists()}
+    result = {'file_bytes': mcap_file.stat().st_size,
+              'metadata_yaml': (bag / 'metadata.yaml').exists()}
 
     def attempt(name, count):
         try:
@@ -213,8 +223,9 @@ def read_killed(bag: Path) -> dict:
 
 
 def kill_mid_write(writer_name: str, compression: str, path: Path) -> dict:
-    child = subprocess.Popen([sys.executable, __file__, '--child', writer_name, compression, str(path)],
-                             stdout=subprocess.PIPE, text=True)
+    child = subprocess.Popen(
+        [sys.executable, __file__, '--child', writer_name, compression, str(path)],
+        stdout=subprocess.PIPE, text=True)
     try:
         written = int(child.stdout.readline())
     finally:
@@ -247,7 +258,8 @@ def decode_times(bag: Path) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--repeats', type=int, default=3)
-    parser.add_argument('--child', nargs=3, metavar=('WRITER', 'COMPRESSION', 'PATH'), help=argparse.SUPPRESS)
+    parser.add_argument('--child', nargs=3, metavar=('WRITER', 'COMPRESSION', 'PATH'),
+                        help=argparse.SUPPRESS)
     args = parser.parse_args()
     if args.child:
         child_main(*args.child)
@@ -266,12 +278,12 @@ def main() -> None:
                     shutil.rmtree(bag)
             results[key] = {'messages_per_s': round(len(messages) / statistics.median(seconds)),
                             'bag_bytes': directory_size(bag)} | chunk_summary(bag)
-            results[key]['sigkill'] = kill_mid_write(writer_name, compression, tmp / f'{key}_killed')
+            killed = tmp / f'{key}_killed'
+            results[key]['sigkill'] = kill_mid_write(writer_name, compression, killed)
             print(key, json.dumps(results[key]), file=sys.stderr, flush=True)
         results['decode'] = decode_times(tmp / f'cyl_zstd_{args.repeats - 1}')
     print(json.dumps(results, indent=2))
 
 
 if __name__ == '__main__':
-    os.environ.setdefault('PYTHONHASHSEED', '0')
     main()

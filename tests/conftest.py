@@ -1,4 +1,6 @@
-"""Shared fixtures: scenarios, an excited disturbance-free scenario, DDS domains, node executables."""
+"""Shared fixtures: scenarios, an excited disturbance-free scenario, DDS domains, node executables;
+exact CDR bytes of rclpy messages and field comparisons against rosbags' decoded ones."""
+import array
 import itertools
 import os
 import random
@@ -7,8 +9,10 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
+from cyl_msgs_util.bag_reader import jazzy_typestore
 from cyl_sim.scenario import load_scenario
 
 DISTURBANCES_OFF = {'viscous': {'enabled': False}, 'static': {'enabled': False}, 'external': {'enabled': False}}
@@ -83,3 +87,53 @@ class NodeProcess:
         except subprocess.TimeoutExpired:
             self.process.kill()
             self.process.wait()
+
+
+def type_name_of(message) -> str:
+    """``'pkg/msg/Type'`` of an rclpy message (its class lives in ``pkg.msg._type``)."""
+    return f'{type(message).__module__.split(".")[0]}/msg/{type(message).__name__}'
+
+
+def as_rosbags(message):
+    """rclpy message ``message`` as the equal object of rosbags' Jazzy type store (nested messages
+    converted, numeric sequences as numpy arrays)."""
+    fields = {}
+    for field, field_type in message.get_fields_and_field_types().items():
+        value = getattr(message, field)
+        if '/' not in field_type:
+            numeric = isinstance(value, (array.array, np.ndarray))
+            fields[field] = np.asarray(value) if numeric else value
+        elif field_type.startswith('sequence<') or field_type.endswith(']'):
+            fields[field] = [as_rosbags(item) for item in value]
+        else:
+            fields[field] = as_rosbags(value)
+    return jazzy_typestore().types[type_name_of(message)](**fields)
+
+
+def wire_cdr(message) -> bytes:
+    """The CDR payload of rclpy message ``message``, of the exact length a raw subscription
+    receives (and the recorder stores); alignment bytes are zero.
+
+    ``rclpy.serialization.serialize_message`` is no substitute: rmw_fastrtps returns its size
+    estimate as the length, so a JointTrajectory ends with 12 unused bytes per point, which
+    rosbags' deserialize_cdr refuses.
+    """
+    return bytes(jazzy_typestore().serialize_cdr(as_rosbags(message), type_name_of(message)))
+
+
+def assert_same_fields(expected, actual, where='msg'):
+    """Every field of rclpy message ``expected`` equals the same-named attribute of ``actual`` (a
+    rosbags or rclpy message), recursively."""
+    for field in expected.get_fields_and_field_types():
+        want, got, path = getattr(expected, field), getattr(actual, field), f'{where}.{field}'
+        if hasattr(want, 'get_fields_and_field_types'):
+            assert_same_fields(want, got, path)
+        elif isinstance(want, (list, array.array, np.ndarray)):
+            assert len(want) == len(got), path
+            for index, (want_item, got_item) in enumerate(zip(want, got)):
+                if hasattr(want_item, 'get_fields_and_field_types'):
+                    assert_same_fields(want_item, got_item, f'{path}[{index}]')
+                else:
+                    assert want_item == got_item, f'{path}[{index}]'
+        else:
+            assert want == got, path

@@ -8,8 +8,8 @@ import warnings
 
 import numpy as np
 import pytest
-from rclpy.serialization import serialize_message
 
+from conftest import wire_cdr
 from cyl_control import analysis, report
 from cyl_control.analysis import analyze_bags, record_from_bag
 from cyl_control.experiments import PAPER_SERIES, run_spec_offline
@@ -80,15 +80,15 @@ def write_run_bag(path, record, period_ns, chunk_size=DEFAULT_CHUNK_SIZE, permut
         for k in range(len(record.time)):
             stamp = k * period_ns
             while next_window < len(record.time) and k >= next_window - WINDOW // 2:
-                writer.write(qos.DESIRED, serialize_message(window_msg(_window(record, period_ns, next_window))),
-                             stamp)
+                window = window_msg(_window(record, period_ns, next_window))
+                writer.write(qos.DESIRED, wire_cdr(window), stamp)
                 next_window += WINDOW
             effort = applied[k - 1] if k else np.zeros(3)
-            writer.write(qos.JOINT_STATES,
-                         serialize_message(state_msg(joint_state_msg(stamp, record.q[k], record.dq[k], effort))), stamp)
+            state = state_msg(joint_state_msg(stamp, record.q[k], record.dq[k], effort))
+            writer.write(qos.JOINT_STATES, wire_cdr(state), stamp)
             if k not in skip_commands:
                 command = state_msg(joint_state_msg(stamp, effort=record.tau[k]))
-                writer.write(qos.JOINT_COMMANDS, serialize_message(command), stamp + 1)
+                writer.write(qos.JOINT_COMMANDS, wire_cdr(command), stamp + 1)
     return path
 
 

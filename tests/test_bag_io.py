@@ -1,6 +1,6 @@
 """Bag I/O round trips: cyl_msgs_util writes, and its reader, rosbags and mcap_ros2 read back."""
 
-import array
+import json
 import math
 import os
 import re
@@ -10,7 +10,6 @@ import sys
 import warnings
 from pathlib import Path
 
-import numpy as np
 import pytest
 import yaml
 from builtin_interfaces.msg import Duration, Time
@@ -19,18 +18,20 @@ from mcap_ros2.decoder import DecoderFactory
 from rclpy.duration import Duration as RclpyDuration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
+from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader as RosbagsReader
-from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.serde import SerdeError
+from rosbags.typesys import get_types_from_msg
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
+from conftest import assert_same_fields, wire_cdr
 from cyl_msgs_util import bag_writer
-from cyl_msgs_util.bag_reader import TruncatedBagWarning, bag_info, read_bag, read_messages
+from cyl_msgs_util.bag_reader import (
+    TruncatedBagWarning, bag_info, jazzy_typestore, read_bag, read_messages)
 from cyl_msgs_util.bag_writer import BagWriter, OfferedQos
-from cyl_msgs_util.msg_definitions import (
-    DEFINITION_DELIMITER, field_type_dependencies, full_definition, interface_file, type_hash)
 
 RATE_HZ = 1000
 DURATION_S = 3
@@ -43,6 +44,24 @@ TOPIC_TYPES = {
 }
 COMPRESSIONS = ['zstd', 'lz4', 'none']
 TEST_CHUNK_SIZE = 128 * 1024  # bytes; several chunks per bag
+# rosbag2 (rosbag2_cpp LocalMessageDefinitionSource::delimiter) introduces each nested
+# definition by a line of exactly 80 '=' and a line 'MSG: <name>'
+# (rosbag2 docs/message_definition_encoding.md).
+DEFINITION_DELIMITER = '=' * 80
+
+
+def installed_interface(type_name: str, suffix: str) -> Path:
+    """``share/<pkg>/msg/<Type><suffix>`` as rosidl installed it into this environment."""
+    package, _, name = type_name.split('/')
+    return Path(sys.prefix) / 'share' / package / 'msg' / f'{name}{suffix}'
+
+
+def rosidl_type_hash(type_name: str) -> str:
+    """The RIHS01 hash rosidl generated for ``'pkg/msg/Type'`` (its ``.json`` type description)."""
+    description = json.loads(installed_interface(type_name, '.json').read_text())
+    (hash_string,) = [entry['hash_string'] for entry in description['type_hashes']
+                      if entry['type_name'] == type_name]
+    return hash_string
 
 
 def _stamp(time_ns: int) -> Time:
@@ -78,7 +97,7 @@ def originals():
     for step in range(RATE_HZ * DURATION_S):
         for topic, message in _messages_at(step):
             records.append((topic, TOPIC_TYPES[topic], START_NS + step * 1_000_000, message,
-                            serialize_message(message)))
+                            wire_cdr(message)))
     return records
 
 
@@ -113,37 +132,6 @@ def _by_topic(items):
     return grouped
 
 
-def _assert_same_fields(expected, actual, where='msg'):
-    """Every field of rclpy message ``expected`` equals the same-named attribute of ``actual``."""
-    for field in expected.get_fields_and_field_types():
-        want, got, path = getattr(expected, field), getattr(actual, field), f'{where}.{field}'
-        if hasattr(want, 'get_fields_and_field_types'):
-            _assert_same_fields(want, got, path)
-        elif isinstance(want, (list, array.array, np.ndarray)):
-            assert len(want) == len(got), path
-            for index, (want_item, got_item) in enumerate(zip(want, got)):
-                if hasattr(want_item, 'get_fields_and_field_types'):
-                    _assert_same_fields(want_item, got_item, f'{path}[{index}]')
-                else:
-                    assert want_item == got_item, f'{path}[{index}]'
-        else:
-            assert want == got, path
-
-
-def _rosbags_deserialize(typestore, raw, type_name):
-    """rosbags' CDR deserialiser, tolerating trailing bytes after the message.
-
-    rmw_fastrtps' rmw_serialize (behind rclpy.serialization.serialize_message) reports its size
-    estimate as the buffer length, so e.g. a JointTrajectory ends with 12 unused bytes per point,
-    which rosbags' Typestore.deserialize_cdr rejects ("CDR message size mismatch").
-    """
-    assert bytes(raw[:2]) == b'\x00\x01'  # CDR little-endian encapsulation
-    msgdef = typestore.get_msgdef(type_name)
-    message, end = msgdef.deserialize_cdr_le(memoryview(raw)[4:], 0, msgdef.cls, typestore)
-    assert 4 + end <= len(raw)
-    return message
-
-
 def test_own_reader_returns_written_bytes_in_log_time_order(bag, originals):
     _, path = bag
     expected = _raw_records(originals)
@@ -158,24 +146,25 @@ def test_read_messages_deserialises_equal_messages(bag, originals):
     decoded = list(read_messages(path))
     assert len(decoded) == len(originals)
     for (topic, message, time_ns), original in zip(decoded, originals):
-        assert (topic, time_ns, message) == (original[0], original[2], original[3])
+        assert (topic, time_ns, message.__msgtype__) == (original[0], original[2], original[1])
+        assert_same_fields(original[3], message, topic)
 
 
 def test_rosbags_reads_every_field(bag, originals):
     _, path = bag
-    typestore = get_typestore(Stores.ROS2_JAZZY)
+    typestore = jazzy_typestore()
     with RosbagsReader(path) as reader:
         assert reader.message_count == len(originals)
         connections = {connection.topic: connection for connection in reader.connections}
         assert {topic: c.msgtype for topic, c in connections.items()} == TOPIC_TYPES
         for topic, connection in connections.items():
-            assert connection.digest == type_hash(TOPIC_TYPES[topic])
+            assert connection.digest == rosidl_type_hash(TOPIC_TYPES[topic])
             (qos,) = connection.ext.offered_qos_profiles
             assert (qos.history.name, qos.reliability.name, qos.durability.name) == (
                 'KEEP_LAST', 'RELIABLE', 'VOLATILE')
             assert qos.depth == (100 if topic == '/clock' else 10)
         decoded = _by_topic(
-            (connection.topic, (time_ns, _rosbags_deserialize(typestore, raw, connection.msgtype)))
+            (connection.topic, (time_ns, typestore.deserialize_cdr(raw, connection.msgtype)))
             for connection, time_ns, raw in reader.messages())
     expected = _messages_by_topic(originals)
     assert {topic: len(items) for topic, items in decoded.items()} == {
@@ -183,7 +172,7 @@ def test_rosbags_reads_every_field(bag, originals):
     for topic, items in expected.items():
         for (want_ns, want), (got_ns, got) in zip(items, decoded[topic]):
             assert got_ns == want_ns
-            _assert_same_fields(want, got, topic)
+            assert_same_fields(want, got, topic)
 
 
 def test_mcap_ros2_decodes_with_embedded_schema(bag, originals):
@@ -205,7 +194,7 @@ def test_mcap_ros2_decodes_with_embedded_schema(bag, originals):
             assert got_ns == want_ns
             assert (schema.name, schema.encoding, channel.message_encoding) == (
                 TOPIC_TYPES[topic], 'ros2msg', 'cdr')
-            _assert_same_fields(want, got, topic)
+            assert_same_fields(want, got, topic)
 
 
 def test_metadata_yaml_matches_file(bag, originals):
@@ -242,7 +231,7 @@ def test_metadata_yaml_matches_file(bag, originals):
         (qos,) = yaml.safe_load(channel.metadata['offered_qos_profiles'])
         assert (qos['history'], qos['reliability'], qos['durability']) == (
             'keep_last', 'reliable', 'volatile')
-        assert channel.metadata['topic_type_hash'] == type_hash(TOPIC_TYPES[channel.topic])
+        assert channel.metadata['topic_type_hash'] == rosidl_type_hash(TOPIC_TYPES[channel.topic])
 
     info = bag_info(path)
     assert (info['message_count'], info['start_ns'], info['duration_ns'], info['truncated']) == (
@@ -251,58 +240,112 @@ def test_metadata_yaml_matches_file(bag, originals):
                               for topic, count in counts_in_file.items()}
 
 
-@pytest.mark.parametrize('type_name', sorted(set(TOPIC_TYPES.values())))
-def test_full_definition_equals_rosbags_generated_definition(type_name):
-    definition = full_definition(type_name)
-    generated, _ = get_typestore(Stores.ROS2_JAZZY).generate_msgdef(type_name, ros_version=2)
-    sections = re.findall(r'^MSG: (\S+)$', definition, flags=re.MULTILINE)
-    assert sections == re.findall(r'^MSG: (\S+)$', generated, flags=re.MULTILINE)
-    # Same types parsed from our text (comments, constants, short names) as from rosbags' own.
-    assert get_types_from_msg(definition, type_name) == get_types_from_msg(generated, type_name)
+def test_anyreader_reads_every_message_and_the_custom_data(tmp_path, originals):
+    records = originals[:300]
+    with BagWriter(tmp_path / 'bag', custom_data={'controller': '"pid"', 'k': 2}) as writer:
+        for topic, type_name in TOPIC_TYPES.items():
+            writer.add_topic(topic, type_name)
+        for topic, _, log_time_ns, _, raw in records:
+            writer.write(topic, raw, log_time_ns)
+    with AnyReader([tmp_path / 'bag']) as reader:
+        decoded = [(connection.topic, time_ns, reader.deserialize(raw, connection.msgtype))
+                   for connection, time_ns, raw in reader.messages()]
+    assert [(topic, time_ns) for topic, time_ns, _ in decoded] == [
+        (topic, time_ns) for topic, _, time_ns, _, _ in records]
+    for (topic, _, message), original in zip(decoded, records):
+        assert_same_fields(original[3], message, topic)
+    metadata = yaml.safe_load((tmp_path / 'bag' / 'metadata.yaml').read_text())
+    assert metadata['rosbag2_bagfile_information']['custom_data'] == {
+        'controller': '"pid"', 'k': '2'}
+    with RosbagsReader(tmp_path / 'bag') as reader:
+        assert reader.ros_distro == 'jazzy'
 
 
-def test_full_definition_has_rosbag2_layout():
-    def msg_text(type_name):
-        return interface_file(type_name, '.msg').read_text()
-
-    def section(type_name):
-        package, _, name = type_name.split('/')
-        return f'\n{DEFINITION_DELIMITER}\nMSG: {package}/{name}\n' + msg_text(type_name)
-
-    joint_state = full_definition('sensor_msgs/msg/JointState')
-    assert joint_state == (msg_text('sensor_msgs/msg/JointState') + section('std_msgs/msg/Header')
-                           + section('builtin_interfaces/msg/Time'))
-    assert len(DEFINITION_DELIMITER) == 80 and set(DEFINITION_DELIMITER) == {'='}
-    assert full_definition('sensor_msgs/JointState') == joint_state
-    assert full_definition('sensor_msgs/msg/JointState') is joint_state  # cached
-    # Unqualified same-package names in bounded arrays: 'FloatingPointRange[<=1] ...'.
-    descriptor = full_definition('rcl_interfaces/msg/ParameterDescriptor')
-    assert 'MSG: rcl_interfaces/FloatingPointRange' in descriptor
+def test_existing_empty_directory_receives_the_bag(tmp_path):
+    (tmp_path / 'bag').mkdir()
+    with BagWriter(tmp_path / 'bag') as writer:
+        writer.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
+        writer.write('/clock', wire_cdr(Clock(clock=Time(sec=1))), 1_000_000_000)
+    assert sorted(path.name for path in (tmp_path / 'bag').iterdir()) == [
+        'bag_0.mcap', 'metadata.yaml']
+    assert bag_info(tmp_path / 'bag')['message_count'] == 1
 
 
-def test_field_type_dependencies_understands_msg_syntax():
-    text = '\n'.join([
-        '# comment mentioning geometry_msgs/Pose pose',
-        'Header header',
-        'uint8 MODE_A=1  # constant',
-        'string<=8 NAME="x#y"',
-        'float64[] positions',
-        'float64[<=3] dimensions',
-        'int32[9] grid',
-        'Point[<=2] limits',
-        'geometry_msgs/msg/Twist[4] twists',
-        '  builtin_interfaces/Time stamp',
-        '',
-        'wstring label',
-    ])
-    assert field_type_dependencies(text, 'my_pkg') == [
-        'builtin_interfaces/Time', 'geometry_msgs/Twist', 'my_pkg/Point', 'std_msgs/Header']
+def test_padded_serialize_message_output_is_refused_by_the_reader(tmp_path):
+    """read_messages takes CDR payloads as they travel (what the recorder stores): the trailing
+    bytes of rclpy's serialize_message are an error, not silently skipped."""
+    trajectory = JointTrajectory(joint_names=JOINTS, points=[JointTrajectoryPoint(
+        positions=[0.0, 0.3, 0.5])] * 2)
+    padded = serialize_message(trajectory)
+    assert len(padded) > len(wire_cdr(trajectory)) + 3
+    with BagWriter(tmp_path / 'bag') as writer:
+        writer.add_topic('/desired', 'trajectory_msgs/msg/JointTrajectory')
+        writer.write('/desired', padded, 0)
+    with pytest.raises(SerdeError, match='size mismatch'):
+        list(read_messages(tmp_path / 'bag'))
 
 
-def test_type_hash_is_jazzy_rihs01():
+def _schemas(path) -> dict:
+    """{type name: ros2msg schema text} of a bag's MCAP file."""
+    with open(next(Path(path).glob('*.mcap')), 'rb') as stream:
+        schemas = make_reader(stream).get_summary().schemas.values()
+    assert {schema.encoding for schema in schemas} == {'ros2msg'}
+    return {schema.name: schema.data.decode() for schema in schemas}
+
+
+def _definition_sections(definition: str) -> list:
+    """(``'pkg/Type'`` or None for the type itself, text) of each part of a full definition."""
+    parts = re.split(rf'^{DEFINITION_DELIMITER}\nMSG: (\S+)\n', definition, flags=re.MULTILINE)
+    return [(None, parts[0])] + list(zip(parts[1::2], parts[2::2]))
+
+
+def _message_types(fields):
+    """Message types that parsed fields (rosbags' ``get_types_from_msg``) are, or are arrays of."""
+    for _, (node, spec) in fields:
+        if node.name == 'NAME':
+            yield spec
+        elif node.name in ('ARRAY', 'SEQUENCE') and spec[0][0].name == 'NAME':
+            yield spec[0][1]
+
+
+@pytest.fixture(scope='module')
+def parameter_bag(tmp_path_factory):
+    """A bag with one topic of a type with nested bounded sequences of same-package types."""
+    path = tmp_path_factory.mktemp('definitions') / 'bag'
+    with BagWriter(path) as writer:
+        writer.add_topic('/descriptor', 'rcl_interfaces/msg/ParameterDescriptor')
+    return path
+
+
+def test_schemas_are_full_definitions_of_the_installed_interfaces(bag, parameter_bag):
+    schemas = _schemas(bag[1]) | _schemas(parameter_bag)
+    assert set(schemas) == set(TOPIC_TYPES.values()) | {'rcl_interfaces/msg/ParameterDescriptor'}
+    for type_name, definition in schemas.items():
+        sections = _definition_sections(definition)
+        names = [type_name] + [name.replace('/', '/msg/') for name, _ in sections[1:]]
+        assert len(set(names)) == len(names), type_name                # each nested type once
+        parsed, installed = {}, {}
+        for name, (_, text) in zip(names, sections):
+            parsed |= get_types_from_msg(text, name)
+            installed |= get_types_from_msg(installed_interface(name, '.msg').read_text(), name)
+        # Same fields, constants and nesting as rosidl's .msg files, and every nested type present.
+        assert parsed == installed, type_name
+        referenced = {nested for _, fields in parsed.values() for nested in _message_types(fields)}
+        assert referenced <= set(parsed), type_name
+    assert [name for name, _ in _definition_sections(schemas['sensor_msgs/msg/JointState'])] == [
+        None, 'std_msgs/Header', 'builtin_interfaces/Time']
+    descriptor = [name for name, _ in _definition_sections(
+        schemas['rcl_interfaces/msg/ParameterDescriptor'])]
+    assert {'rcl_interfaces/FloatingPointRange', 'rcl_interfaces/IntegerRange'} <= set(descriptor)
+
+
+def test_type_hashes_are_jazzy_rihs01(parameter_bag):
     # Value also reported by rclpy graph queries (TopicEndpointInfo.topic_type_hash) in Jazzy.
-    assert type_hash('sensor_msgs/msg/JointState') == (
-        'RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e')
+    joint_state = 'RIHS01_a13ee3a330e346c9d87b5aa18d24e11690752bd33a0350f11c5882bc9179260e'
+    assert rosidl_type_hash('sensor_msgs/msg/JointState') == joint_state
+    with RosbagsReader(parameter_bag) as reader:
+        (connection,) = reader.connections
+    assert connection.digest == rosidl_type_hash('rcl_interfaces/msg/ParameterDescriptor')
 
 
 def test_truncated_bag_recovers_prefix_with_warning(originals, tmp_path):
@@ -359,19 +402,30 @@ def test_killed_writer_leaves_complete_chunks_readable(tmp_path):
         assert (message.clock.sec, message.clock.nanosec) == divmod(time_ns, 1_000_000_000)
 
 
-def test_offered_qos_from_rclpy_profile():
+def test_offered_qos_from_rclpy_profile_is_recorded_as_rosbag2_does(tmp_path):
     profile = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=4,
                          reliability=ReliabilityPolicy.BEST_EFFORT,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL,
                          deadline=RclpyDuration(seconds=1.5))
-    recorded = OfferedQos.from_rclpy(profile).as_rosbag2_dict()
+    with BagWriter(tmp_path / 'bag') as writer:
+        writer.add_topic('/from_rclpy', 'rosgraph_msgs/msg/Clock', OfferedQos.from_rclpy(profile))
+        writer.add_topic('/default', 'rosgraph_msgs/msg/Clock')
+    metadata = yaml.safe_load((tmp_path / 'bag' / 'metadata.yaml').read_text())
+    topics = metadata['rosbag2_bagfile_information']['topics_with_message_count']
+    in_metadata = {entry['topic_metadata']['name']: entry['topic_metadata']['offered_qos_profiles']
+                   for entry in topics}
+    with open(tmp_path / 'bag' / 'bag_0.mcap', 'rb') as stream:
+        in_channels = {channel.topic: yaml.safe_load(channel.metadata['offered_qos_profiles'])
+                       for channel in make_reader(stream).get_summary().channels.values()}
+    assert in_channels == in_metadata
+    (recorded,) = in_metadata['/from_rclpy']
     assert recorded == {
         'history': 'keep_last', 'depth': 4, 'reliability': 'best_effort',
         'durability': 'transient_local', 'deadline': {'sec': 1, 'nsec': 500_000_000},
         'lifespan': {'sec': 0, 'nsec': 0}, 'liveliness': 'system_default',
         'liveliness_lease_duration': {'sec': 0, 'nsec': 0},
         'avoid_ros_namespace_conventions': False}
-    assert OfferedQos().as_rosbag2_dict()['deadline'] == {'sec': 9223372036, 'nsec': 854775807}
+    assert in_metadata['/default'][0]['deadline'] == {'sec': 9223372036, 'nsec': 854775807}
 
 
 def test_unwritable_bag_directory_fails_at_once(tmp_path):

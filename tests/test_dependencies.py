@@ -21,8 +21,6 @@ FLOORS = {'cyl_msgs_util': set(), 'cyl_sim': {'cyl_msgs_util'}, 'cyl_control': {
 ROSDEP_KEYS = {'numpy': 'python3-numpy', 'yaml': 'python3-yaml', 'scipy': 'python3-scipy',
                'matplotlib': 'python3-matplotlib', 'mcap': 'python3-mcap-pip',
                'rosbags': 'python3-rosbags-pip'}
-#: dependencies used without an import, by package: a ROS package whose files are read
-DATA_DEPENDENCIES = {'cyl_msgs_util': {'std_msgs'}}   # std_msgs/msg/Header.msg, for the bags' definitions
 
 
 def imported_modules(package: str) -> set:
@@ -45,7 +43,6 @@ def declared(package: str, tag: str) -> set:
 @pytest.mark.parametrize('package', sorted(FLOORS))
 def test_every_import_is_declared_and_every_declaration_imported(package):
     needed = {ROSDEP_KEYS.get(name, name) for name in imported_modules(package)}
-    needed |= DATA_DEPENDENCIES.get(package, set())
     assert needed == declared(package, 'exec_depend'), (
         f'{package}: imported but not declared {sorted(needed - declared(package, "exec_depend"))}, '
         f'declared but not imported {sorted(declared(package, "exec_depend") - needed)}')

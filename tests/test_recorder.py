@@ -31,6 +31,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
 
+from conftest import assert_same_fields, wire_cdr
 from cyl_control.graph import isolated_context
 from cyl_msgs_util import qos
 from cyl_msgs_util.bag_reader import TruncatedBagWarning, bag_info, read_bag, read_messages
@@ -170,6 +171,13 @@ def stamps(bag, topic):
             for _, message, _ in read_messages(bag, [topic])]
 
 
+def assert_same_messages(expected, decoded):
+    """``decoded`` (rosbags messages read back) has the fields of rclpy messages ``expected``."""
+    assert len(decoded) == len(expected)
+    for index, (want, got) in enumerate(zip(expected, decoded)):
+        assert_same_fields(want, got, f'message {index}')
+
+
 def metadata_counts(bag):
     metadata = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     return {entry['topic_metadata']['name']: entry['message_count'] for entry in metadata['topics_with_message_count']}
@@ -195,9 +203,9 @@ def test_recorder_loses_nothing_at_full_speed(graph, tmp_path):
     for topic, message, log_time_ns in read_messages(tmp_path / 'bag'):
         recorded[topic].append(message)
         assert before_ns <= log_time_ns <= after_ns           # receive time on the system clock
-    assert recorded[qos.JOINT_STATES] == [state(k) for k in range(count)]
-    assert recorded[qos.CLOCK] == [clock_msg(k * PERIOD_NS) for k in range(count)]
-    assert recorded[qos.DESIRED] == [window(k) for k in range(windows - 4, windows)]
+    assert_same_messages([state(k) for k in range(count)], recorded[qos.JOINT_STATES])
+    assert_same_messages([clock_msg(k * PERIOD_NS) for k in range(count)], recorded[qos.CLOCK])
+    assert_same_messages([window(k) for k in range(windows - 4, windows)], recorded[qos.DESIRED])
 
     # The stored bytes are exact CDR payloads: rosbags' deserialize_cdr accepts no trailing bytes, which
     # serialize_message leaves in a JointTrajectory (12 per point).
@@ -270,8 +278,8 @@ def test_replay_publishes_the_selected_topics_once(graph, tmp_path):
         writer.add_topic(qos.JOINT_STATES, 'sensor_msgs/msg/JointState')
         for k in range(100):     # 1 s at 100 Hz of log time
             log_time_ns = 1_700_000_000_000_000_000 + k * 10_000_000
-            writer.write(qos.CLOCK, serialize_message(clock_msg(k * PERIOD_NS)), log_time_ns)
-            writer.write(qos.JOINT_STATES, serialize_message(state(k)), log_time_ns)
+            writer.write(qos.CLOCK, wire_cdr(clock_msg(k * PERIOD_NS)), log_time_ns)
+            writer.write(qos.JOINT_STATES, wire_cdr(state(k)), log_time_ns)
     received = {qos.CLOCK: [], qos.JOINT_STATES: []}
     listener = graph.add(Node, 'listener')
     listener.create_subscription(Clock, qos.CLOCK, received[qos.CLOCK].append, qos.CLOCK_QOS)

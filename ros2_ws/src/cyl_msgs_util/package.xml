@@ -14,14 +14,13 @@
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
-  <!-- std_msgs: its Header.msg is read (not imported) for the bags' full message definitions -->
-  <exec_depend>std_msgs</exec_depend>
-  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>rosidl_runtime_py</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- from PyPI (requirements.txt pins it): rosdep's pip key -->
+  <!-- from PyPI (requirements.txt pins them, and zstandard and lz4 for mcap's chunk
+       compression): rosdep's pip keys -->
   <exec_depend>python3-mcap-pip</exec_depend>
+  <exec_depend>python3-rosbags-pip</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -6,9 +6,13 @@ answers, effort = tau_k) and /desired (trajectory_msgs/JointTrajectory windows: 
 time_from_start carries q_d, dq_d, ddq_d). The messages are joined by stamp in integer nanoseconds: a tick is a state
 stamp that has both a command and a desired.
 
-Messages are deserialised by rosbags' CDR code with its built-in Jazzy type store, so neither rclpy nor the ROS
-message packages are needed. It was the fastest of the three on a 10 s, 1 kHz bag (10k states, 10k commands, 51
-windows of 200 points): rosbags 0.28 s, rclpy.serialization 0.35 s, mcap_ros2 0.38 s.
+Messages are deserialised as ``bag_reader.read_messages`` does, by rosbags'
+``Typestore.deserialize_cdr`` with its built-in Jazzy type store, so neither rclpy nor the ROS
+message packages are needed. It was the fastest of the three on a 10 s, 1 kHz bag (10k states,
+10k commands, 51 windows of 200 points): rosbags 0.28 s, rclpy.serialization 0.35 s, mcap_ros2
+0.38 s. It takes CDR payloads as they travel, which the recorder stores;
+``rclpy.serialization.serialize_message`` output carries trailing padding that it refuses
+(``SerdeError``).
 """
 from __future__ import annotations
 
@@ -19,40 +23,15 @@ from pathlib import Path
 
 import numpy as np
 import yaml
-from rosbags.typesys import Stores, get_typestore
 
 from cyl_msgs_util import interface
-from cyl_msgs_util.bag_reader import read_bag
+from cyl_msgs_util.bag_reader import jazzy_typestore, read_bag
 from cyl_sim.integrator import seconds
 
 from .engine import RunRecord
 
 TOPIC_TYPES = {topic: interface.TOPIC_TYPES[topic]
                for topic in (interface.JOINT_STATES, interface.JOINT_COMMANDS, interface.DESIRED)}
-
-
-class _CdrDecoder:
-    """CDR bytes to rosbags message objects of the recorded types.
-
-    Calls the type's deserialiser directly rather than Typestore.deserialize_cdr: rmw_fastrtps (behind
-    rclpy.serialization.serialize_message) pads its output beyond the message, which deserialize_cdr rejects.
-    Building the type store and the types' deserialisers takes ~0.1 s, so one instance serves every bag.
-    """
-
-    def __init__(self):
-        self.typestore = get_typestore(Stores.ROS2_JAZZY)
-        self.msgdefs = {name: self.typestore.get_msgdef(name) for name in set(TOPIC_TYPES.values())}
-
-    def __call__(self, raw: bytes, type_name: str):
-        msgdef = self.msgdefs[type_name]
-        # Encapsulation header: 00 01 little-endian CDR, 00 00 big-endian.
-        deserialize = msgdef.deserialize_cdr_le if raw[1] else msgdef.deserialize_cdr_be
-        return deserialize(memoryview(raw)[4:], 0, msgdef.cls, self.typestore)[0]
-
-
-@functools.lru_cache(maxsize=1)
-def _decoder() -> _CdrDecoder:
-    return _CdrDecoder()
 
 
 @functools.lru_cache(maxsize=None)
@@ -77,11 +56,11 @@ def _check_types(message) -> None:
 
 def _read_topics(path) -> dict:
     """{topic: [deserialised messages]} of the bag's three topics; a TruncatedBagWarning passes through."""
-    decode = _decoder()
+    typestore = jazzy_typestore()
     messages = {topic: [] for topic in TOPIC_TYPES}
     for message in read_bag(path, topics=TOPIC_TYPES):
         _check_types(message)
-        messages[message.topic].append(decode(message.raw, message.type_name))
+        messages[message.topic].append(typestore.deserialize_cdr(message.raw, message.type_name))
     return messages
 
 

@@ -1,12 +1,13 @@
-"""Read rosbag2 MCAP bags (a bag directory or one ``.mcap`` file) with the mcap library only.
+"""Read rosbag2 MCAP bags (a bag directory or one ``.mcap`` file) with the mcap library.
 
 Truncated files — a writer killed before writing the summary and footer — are read by a
 linear scan of their complete records; a ``UserWarning`` tells how many messages survived.
-rclpy is imported only by ``read_messages``, which deserialises.
+``read_messages`` deserialises with rosbags' Jazzy type store: no ROS package is imported.
 """
 
 from __future__ import annotations
 
+import functools
 import heapq
 import importlib
 import os
@@ -21,6 +22,7 @@ from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
+from rosbags.typesys import Stores, get_typestore
 
 # Every complete MCAP file ends with the 8-byte magic after its Footer record (MCAP spec).
 MCAP_MAGIC = b'\x89MCAP0\r\n'
@@ -135,16 +137,24 @@ def message_class(type_name: str):
     return get_message(type_name)
 
 
+@functools.lru_cache(maxsize=1)
+def jazzy_typestore():
+    """rosbags' type store of the ROS 2 Jazzy message types (built once: about 0.1 s)."""
+    return get_typestore(Stores.ROS2_JAZZY)
+
+
 def read_messages(path, topics: Iterable[str] | None = None
                   ) -> Iterator[tuple[str, object, int]]:
-    """Yield ``(topic, message, log_time_ns)`` of ``read_bag``, deserialised by rclpy."""
-    from rclpy.serialization import deserialize_message
+    """Yield ``(topic, message, log_time_ns)`` of ``read_bag``, each message deserialised by
+    rosbags (``Typestore.deserialize_cdr``) into its Jazzy type store class.
 
-    classes: dict[str, type] = {}
+    The bytes must be a CDR payload as it travels (what the recorder stores), not
+    ``rclpy.serialization.serialize_message`` output, whose trailing padding (12 bytes per
+    JointTrajectory point) deserialize_cdr refuses with a ``SerdeError``.
+    """
+    typestore = jazzy_typestore()
     for message in read_bag(path, topics):
-        if message.type_name not in classes:
-            classes[message.type_name] = message_class(message.type_name)
-        value = deserialize_message(message.raw, classes[message.type_name])
+        value = typestore.deserialize_cdr(message.raw, message.type_name)
         yield message.topic, value, message.log_time_ns
 
 

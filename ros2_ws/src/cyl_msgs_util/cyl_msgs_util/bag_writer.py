@@ -1,22 +1,38 @@
-"""Write rosbag2-compatible (Jazzy, metadata version 9) MCAP bag directories without ROS.
+"""Write rosbag2 (Jazzy, metadata version 9) MCAP bag directories without ROS.
 
 A bag is a directory ``<path>/`` holding ``<basename>_0.mcap`` and, once closed,
-``metadata.yaml``. Messages are given already CDR-serialised (e.g. from
-``rclpy.serialization.serialize_message``); nothing is deserialised here.
+``metadata.yaml``. Messages are given already CDR-serialised (as a raw subscription receives
+them); nothing is deserialised here.
+
+rosbags' ``rosbag2.Writer`` does the rosbag2 layer: connections, message counts and times,
+``metadata.yaml``, ``custom_data``, offered QoS profiles, and each type's ``ros2msg``
+definition and RIHS01 hash from its Jazzy type store. Its MCAP storage is replaced by
+``McapChunkStorage`` (on the mcap library) because, measured in ``bench/bag_stack.py``
+(rosbags 0.11.9, see ``bench/notes.md``), the library's own is worse here: chunks are fixed at
+1 MiB (a SIGKILL lost the open chunk, 5 000 of 25 000 messages, and the recorder's
+``chunk_size`` could not shrink that), zstd is its only chunk compression (no ``lz4``),
+channels lack rosbag2's ``topic_type_hash`` metadata, and the file is ``<basename>.mcap``.
+Throughput and size were the same or better with rosbags' storage, so nothing else is kept.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import errno
+import functools
 import io
 import os
+from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
-from mcap.writer import LIBRARY_IDENTIFIER, CompressionType, Writer
+from mcap.writer import LIBRARY_IDENTIFIER, CompressionType
+from mcap.writer import Writer as McapWriter
+from rosbags.interfaces import (
+    Connection, Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
+from rosbags.rosbag2 import StoragePlugin
+from rosbags.rosbag2 import Writer as Rosbag2Writer
 
-from .msg_definitions import full_definition, split_type_name, type_hash
+from .bag_reader import jazzy_typestore
 
 METADATA_VERSION = 9  # rosbag2 Jazzy BagMetadata::version
 ROS_DISTRO = 'jazzy'
@@ -27,22 +43,19 @@ DEFAULT_CHUNK_SIZE = 1024 * 1024  # bytes of uncompressed records per MCAP chunk
 # {sec: 9223372036, nsec: 854775807}.
 INFINITE_DURATION_NS = 2**63 - 1
 
-_COMPRESSIONS = {
+COMPRESSIONS = {
     'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4, 'none': CompressionType.NONE}
-# Policy names as rmw's qos_string_conversions spells them (rosbag2 >= metadata v9 writes names).
-_POLICY_NAMES = {
-    'history': ('keep_last', 'keep_all', 'system_default', 'unknown'),
-    'reliability': ('reliable', 'best_effort', 'system_default', 'best_available', 'unknown'),
-    'durability': ('volatile', 'transient_local', 'system_default', 'best_available', 'unknown'),
-    'liveliness': ('automatic', 'manual_by_topic', 'system_default', 'best_available', 'unknown'),
-}
+# The rosbags enum of each QoS policy, whose member names are rmw's policy names upper-cased.
+_POLICY_ENUMS = {'history': QosHistory, 'reliability': QosReliability,
+                 'durability': QosDurability, 'liveliness': QosLiveliness}
 
 
-@dataclasses.dataclass(frozen=True)
+@dataclass(frozen=True)
 class OfferedQos:
     """One offered QoS profile of a topic's publisher, recorded as rosbag2 records it.
 
-    Durations are in nanoseconds; ``INFINITE_DURATION_NS`` means "not set" (infinite).
+    Policies are rmw's lower-case names (``'keep_last'``, ``'best_effort'``, ...); durations
+    are in nanoseconds; ``INFINITE_DURATION_NS`` means "not set" (infinite).
     """
 
     depth: int = 10
@@ -56,8 +69,9 @@ class OfferedQos:
     avoid_ros_namespace_conventions: bool = False
 
     def __post_init__(self):
-        for policy, names in _POLICY_NAMES.items():
+        for policy, enum in _POLICY_ENUMS.items():
             value = getattr(self, policy)
+            names = [member.name.lower() for member in enum]
             if value not in names:
                 raise ValueError(f'QoS {policy} must be one of {names}, not {value!r}')
         if self.depth < 0:
@@ -82,30 +96,19 @@ class OfferedQos:
             liveliness_lease_duration_ns=profile.liveliness_lease_duration.nanoseconds,
             avoid_ros_namespace_conventions=profile.avoid_ros_namespace_conventions)
 
-    def as_rosbag2_dict(self) -> dict:
-        """The profile laid out as rosbag2_storage's YAML convert<Rosbag2QoS>::encode does."""
-        def duration(ns: int) -> dict:
-            return {'sec': ns // 1_000_000_000, 'nsec': ns % 1_000_000_000}
-        return {
-            'history': self.history,
-            'depth': self.depth,
-            'reliability': self.reliability,
-            'durability': self.durability,
-            'deadline': duration(self.deadline_ns),
-            'lifespan': duration(self.lifespan_ns),
-            'liveliness': self.liveliness,
-            'liveliness_lease_duration': duration(self.liveliness_lease_duration_ns),
-            'avoid_ros_namespace_conventions': self.avoid_ros_namespace_conventions,
-        }
+    def as_rosbags_qos(self) -> Qos:
+        """The profile as rosbags' ``Qos``, which its writer lays out as rosbag2 does."""
+        def duration(ns: int) -> QosTime:
+            return QosTime(*divmod(ns, 1_000_000_000))
 
-
-@dataclasses.dataclass
-class _Topic:
-    type_name: str
-    qos: OfferedQos
-    type_hash: str
-    channel_id: int
-    message_count: int = 0
+        def policy(name: str):
+            return _POLICY_ENUMS[name][getattr(self, name).upper()]
+        return Qos(
+            history=policy('history'), depth=self.depth, reliability=policy('reliability'),
+            durability=policy('durability'), deadline=duration(self.deadline_ns),
+            lifespan=duration(self.lifespan_ns), liveliness=policy('liveliness'),
+            liveliness_lease_duration=duration(self.liveliness_lease_duration_ns),
+            avoid_ros_namespace_conventions=self.avoid_ros_namespace_conventions)
 
 
 class _FlushEveryWrite(io.BufferedWriter):
@@ -122,98 +125,140 @@ class _FlushEveryWrite(io.BufferedWriter):
         return written
 
 
+def _with_ros_distro(bag_metadata: dict) -> dict:
+    """rosbags' rosbag2 BagMetadata with rosbag2 Jazzy's ``ros_distro`` (rosbags writes its own
+    name there)."""
+    return bag_metadata | {'ros_distro': ROS_DISTRO}
+
+
 def _dump_yaml(data) -> str:
     return yaml.safe_dump(data, sort_keys=False, default_flow_style=False)
+
+
+class McapChunkStorage:
+    """rosbags ``rosbag2.Writer`` storage plugin: one ``<basename>_0.mcap`` file in the bag
+    directory, as rosbag2_storage_mcap writes it.
+
+    ``compression`` (a ``COMPRESSIONS`` key) applies per chunk of ``chunk_size`` bytes of
+    uncompressed records; chunks reach the file as they fill. Summary, statistics, message and
+    chunk indexes are always written (older Jazzy MCAP readers fail without message indexes).
+    ``compression_mode`` is rosbags' rosbag2-level mode, which ``BagWriter`` never sets.
+    """
+
+    def __init__(self, path: Path, compression_mode, *, compression: str, chunk_size: int):
+        # rosbag2 names the first (and, unsplit, only) file <bag directory name>_0.mcap.
+        self.path = path / f'{path.resolve().name}_0.mcap'
+        self._file = _FlushEveryWrite(open(self.path, 'xb', buffering=0))
+        self._mcap = McapWriter(
+            self._file, chunk_size=chunk_size, compression=COMPRESSIONS[compression])
+        self._mcap.start(profile='ros2', library=LIBRARY)
+        self._schema_ids: dict[str, int] = {}
+        self._channel_ids: dict[int, int] = {}
+
+    def add_msgtype(self, connection: Connection) -> None:
+        """Register the connection's type and full definition as MCAP schema."""
+        self._schema_ids[connection.msgtype] = self._mcap.register_schema(
+            name=connection.msgtype, encoding='ros2msg',
+            data=connection.msgdef.data.encode('utf-8'))
+
+    def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
+        """A channel whose metadata holds the YAML ``offered_qos_profiles`` and the type's RIHS01
+        ``topic_type_hash``, as rosbag2_storage_mcap's create_topic does."""
+        self._channel_ids[connection.id] = self._mcap.register_channel(
+            topic=connection.topic, message_encoding=connection.ext.serialization_format,
+            schema_id=self._schema_ids[connection.msgtype],
+            metadata={'offered_qos_profiles': offered_qos_profiles,
+                      'topic_type_hash': connection.digest})
+
+    def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
+        """One message; ``timestamp`` [ns] is both its log and its publish time."""
+        self._mcap.add_message(channel_id=self._channel_ids[connection.id], log_time=timestamp,
+                               data=bytes(data), publish_time=timestamp)
+
+    def close(self, version: int, metadata: str) -> None:
+        """Finish the file with rosbag2_storage_mcap's Metadata record ``rosbag2``: key
+        ``serialized_metadata`` = the YAML BagMetadata ``metadata``, then summary and footer."""
+        bag_metadata = _with_ros_distro(yaml.safe_load(metadata))
+        self._mcap.add_metadata('rosbag2', {'serialized_metadata': _dump_yaml(bag_metadata)})
+        self._mcap.finish()
+        self._file.close()
+
+    def abort(self) -> None:
+        """Close the file as it is (no summary, no footer)."""
+        self._file.close()
 
 
 class BagWriter:
     """rosbag2 MCAP bag writer: ``add_topic`` then ``write`` serialised messages, then ``close``.
 
     ``path`` is the bag directory; it is created, and must not exist as a non-empty directory.
-    ``compression`` (``'zstd'``, ``'lz4'`` or ``'none'``) applies per MCAP chunk of
-    ``chunk_size`` bytes of uncompressed records; chunks reach the file as they fill.
-    Summary, statistics, message and chunk indexes are always written (older Jazzy MCAP
-    readers fail without message indexes).
+    ``compression`` (``'zstd'``, ``'lz4'`` or ``'none'``) and ``chunk_size`` [bytes] are those
+    of ``McapChunkStorage``. ``custom_data``: string pairs kept in the bag metadata's
+    ``custom_data`` (rosbag2's ``--custom-data KEY=VALUE``), e.g. what the run was.
     """
 
     def __init__(self, path, compression: str = 'zstd', chunk_size: int = DEFAULT_CHUNK_SIZE,
                  custom_data: dict | None = None):
-        """``custom_data``: string pairs kept in the bag metadata's ``custom_data`` (rosbag2's
-        ``--custom-data KEY=VALUE``), e.g. what the run was."""
-        self.custom_data = {str(k): str(v) for k, v in (custom_data or {}).items()} or None
-        if compression not in _COMPRESSIONS:
+        if compression not in COMPRESSIONS:
             raise ValueError(
-                f'compression must be one of {sorted(_COMPRESSIONS)}, not {compression!r}')
+                f'compression must be one of {sorted(COMPRESSIONS)}, not {compression!r}')
         if chunk_size <= 0:
             raise ValueError(f'chunk_size must be > 0 bytes, not {chunk_size}')
         self.path = Path(path)
-        self._create_empty_directory()
-        # rosbag2 names the first (and, unsplit, only) file <bag directory name>_0.mcap.
-        self.mcap_path = self.path / f'{self.path.resolve().name}_0.mcap'
-        self._file = _FlushEveryWrite(open(self.mcap_path, 'xb', buffering=0))
-        self._mcap = Writer(
-            self._file, chunk_size=chunk_size, compression=_COMPRESSIONS[compression])
-        self._mcap.start(profile='ros2', library=LIBRARY)
-        self._topics: dict[str, _Topic] = {}
-        self._schema_ids: dict[str, int] = {}
-        self._first_log_time_ns: int | None = None
-        self._last_log_time_ns: int | None = None
-        self._closed = False
-
-    def _create_empty_directory(self) -> None:
-        if self.path.exists():
-            if not self.path.is_dir():
-                raise FileExistsError(
-                    errno.EEXIST, 'bag path exists and is not a directory', str(self.path))
-            if any(self.path.iterdir()):
-                raise FileExistsError(
-                    errno.EEXIST, 'bag directory exists and is not empty', str(self.path))
-            return
+        self._remove_empty_directory()
+        self._bag = Rosbag2Writer(self.path, version=METADATA_VERSION,
+                                  storage_plugin=StoragePlugin.MCAP)
+        self._bag.STORAGE_PLUGINS = {StoragePlugin.MCAP: functools.partial(
+            McapChunkStorage, compression=compression, chunk_size=chunk_size)}
+        for key, value in (custom_data or {}).items():
+            self._bag.set_custom_data(str(key), str(value))
         try:
-            self.path.mkdir(parents=True)
+            self._bag.open()
         except OSError as error:
             # OSError(errno, ...) keeps the subclass (NotADirectoryError, PermissionError, ...).
-            raise OSError(error.errno, f'cannot create bag directory ({error.strerror})',
-                          str(self.path)) from error
+            raise OSError(error.errno, f'cannot create bag ({error.strerror})',
+                          error.filename or str(self.path)) from error
+        self._topics: dict[str, tuple[Connection, OfferedQos]] = {}
+        self._closed = False
+
+    def _remove_empty_directory(self) -> None:
+        """Refuse a path that is a file or a non-empty directory; remove an empty directory,
+        which rosbags' writer then creates again (it refuses any existing path)."""
+        if not self.path.exists():
+            return
+        if not self.path.is_dir():
+            raise FileExistsError(
+                errno.EEXIST, 'bag path exists and is not a directory', str(self.path))
+        if any(self.path.iterdir()):
+            raise FileExistsError(
+                errno.EEXIST, 'bag directory exists and is not empty', str(self.path))
+        self.path.rmdir()
 
     def add_topic(self, name: str, type_name: str, qos: OfferedQos = OfferedQos()) -> None:
         """Declare topic ``name`` of message type ``type_name`` (``'pkg/msg/Type'``).
 
-        Registers the type's full ``ros2msg`` definition as MCAP schema (once per type) and a
-        ``cdr`` channel whose metadata holds ``offered_qos_profiles`` and ``topic_type_hash``,
-        as rosbag2_storage_mcap's create_topic does. Re-adding an identical topic is a no-op.
+        Its definition and hash come from rosbags' Jazzy type store: LookupError for a type
+        that is not in it. Re-adding an identical topic is a no-op.
         """
         self._check_open()
-        package, message = split_type_name(type_name)
-        type_name = f'{package}/msg/{message}'
         if name in self._topics:
-            known = self._topics[name]
-            if (known.type_name, known.qos) != (type_name, qos):
+            connection, known_qos = self._topics[name]
+            if (connection.msgtype, known_qos) != (type_name, qos):
                 raise ValueError(f'topic {name!r} already added to {self.path} '
-                                 f'as {known.type_name} with {known.qos}')
+                                 f'as {connection.msgtype} with {known_qos}')
             return
-        if type_name not in self._schema_ids:
-            self._schema_ids[type_name] = self._mcap.register_schema(
-                name=type_name, encoding='ros2msg',
-                data=full_definition(type_name).encode('utf-8'))
-        topic_hash = type_hash(type_name)
-        channel_id = self._mcap.register_channel(
-            topic=name,
-            message_encoding='cdr',
-            schema_id=self._schema_ids[type_name],
-            metadata={
-                # rosbag2 stores YAML::Dump of the profile list here, without a trailing newline.
-                'offered_qos_profiles': _dump_yaml([qos.as_rosbag2_dict()]).rstrip('\n'),
-                'topic_type_hash': topic_hash,
-            })
-        self._topics[name] = _Topic(type_name, qos, topic_hash, channel_id)
+        typestore = jazzy_typestore()
+        if type_name not in typestore.fielddefs:
+            raise LookupError(f'message type {type_name!r} is not in the Jazzy type store')
+        connection = self._bag.add_connection(
+            name, type_name, typestore=typestore, offered_qos_profiles=[qos.as_rosbags_qos()])
+        self._topics[name] = (connection, qos)
 
-    def write(self, topic: str, serialized: bytes, log_time_ns: int,
-              publish_time_ns: int | None = None) -> None:
+    def write(self, topic: str, serialized: bytes, log_time_ns: int) -> None:
         """Append one CDR-serialised message of ``topic``.
 
         ``log_time_ns`` is the receive time (rosbag2's recv_timestamp) in ns since the epoch of
-        the clock recorded; ``publish_time_ns`` (send_timestamp) defaults to ``log_time_ns``.
+        the clock recorded; it is the publish time (send_timestamp) too.
         """
         self._check_open()
         if topic not in self._topics:
@@ -221,17 +266,7 @@ class BagWriter:
                 f'unknown topic {topic!r} for bag {self.path}; call add_topic() first')
         if log_time_ns < 0:
             raise ValueError(f'log_time_ns must be >= 0, not {log_time_ns}')
-        record = self._topics[topic]
-        self._mcap.add_message(
-            channel_id=record.channel_id,
-            log_time=log_time_ns,
-            data=bytes(serialized),
-            publish_time=log_time_ns if publish_time_ns is None else publish_time_ns)
-        record.message_count += 1
-        if self._first_log_time_ns is None or log_time_ns < self._first_log_time_ns:
-            self._first_log_time_ns = log_time_ns
-        if self._last_log_time_ns is None or log_time_ns > self._last_log_time_ns:
-            self._last_log_time_ns = log_time_ns
+        self._bag.write(self._topics[topic][0], log_time_ns, serialized)
 
     def close(self) -> None:
         """Finish the MCAP file (rosbag2 metadata record, summary, footer); write metadata.yaml.
@@ -241,56 +276,14 @@ class BagWriter:
         if self._closed:
             return
         self._closed = True
-        metadata = self.metadata()
-        # As rosbag2_storage_mcap's update_metadata: Metadata record 'rosbag2', key
-        # 'serialized_metadata' = YAML of the BagMetadata node itself, without the
-        # 'rosbag2_bagfile_information' wrapper of metadata.yaml (its reader decodes it bare).
-        self._mcap.add_metadata('rosbag2', {'serialized_metadata': _dump_yaml(metadata)})
-        self._mcap.finish()
-        self._file.close()
-        staged = self.path / 'metadata.yaml.tmp'
-        staged.write_text(_dump_yaml({'rosbag2_bagfile_information': metadata}), encoding='utf-8')
-        os.replace(staged, self.path / 'metadata.yaml')
-
-    def metadata(self) -> dict:
-        """rosbag2 BagMetadata (v9) of what was written so far; times in ns, keys as rosbag2."""
-        start_ns = self._first_log_time_ns or 0
-        duration_ns = (self._last_log_time_ns or 0) - start_ns
-        message_count = sum(topic.message_count for topic in self._topics.values())
-        file_name = self.mcap_path.name
-        return {
-            'version': METADATA_VERSION,
-            'storage_identifier': 'mcap',
-            'duration': {'nanoseconds': duration_ns},
-            'starting_time': {'nanoseconds_since_epoch': start_ns},
-            'message_count': message_count,
-            'topics_with_message_count': [
-                {
-                    'topic_metadata': {
-                        'name': name,
-                        'type': topic.type_name,
-                        'serialization_format': 'cdr',
-                        'offered_qos_profiles': [topic.qos.as_rosbag2_dict()],
-                        'type_description_hash': topic.type_hash,
-                    },
-                    'message_count': topic.message_count,
-                }
-                for name, topic in self._topics.items()
-            ],
-            # rosbag2 file/message compression is not used: MCAP chunk compression is internal
-            # to the storage plugin, and rosbag2 then leaves both fields empty.
-            'compression_format': '',
-            'compression_mode': '',
-            'relative_file_paths': [file_name],
-            'files': [{
-                'path': file_name,
-                'starting_time': {'nanoseconds_since_epoch': start_ns},
-                'duration': {'nanoseconds': duration_ns},
-                'message_count': message_count,
-            }],
-            'custom_data': self.custom_data,
-            'ros_distro': ROS_DISTRO,
-        }
+        self._bag.close()
+        metadata_file = self._bag.metapath
+        written = yaml.safe_load(metadata_file.read_text(encoding='utf-8'))
+        information = _with_ros_distro(written['rosbag2_bagfile_information'])
+        staged = metadata_file.with_suffix('.yaml.tmp')
+        staged.write_text(_dump_yaml({'rosbag2_bagfile_information': information}),
+                          encoding='utf-8')
+        os.replace(staged, metadata_file)
 
     def _check_open(self) -> None:
         if self._closed:

@@ -26,7 +26,7 @@ from rclpy.task import Future
 
 from cyl_msgs_util import qos
 from cyl_msgs_util.bag_reader import message_class
-from cyl_msgs_util.bag_writer import DEFAULT_CHUNK_SIZE, BagWriter, OfferedQos
+from cyl_msgs_util.bag_writer import COMPRESSIONS, DEFAULT_CHUNK_SIZE, BagWriter, OfferedQos
 from cyl_msgs_util.node_support import ConfigurationError, declare, end, run_node
 
 #: Message type and publisher QoS of the workbench's own topics.
@@ -46,7 +46,6 @@ OTHER_TOPIC_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliab
 #: samples as they fill: 10 000 cost a few MB here.
 RECEIVE_DEPTH = 10_000
 DISCOVERY_PERIOD = 0.1   # s of wall time between graph polls for topics outside the workbench
-COMPRESSIONS = ('zstd', 'lz4', 'none')
 EXIT_WRITE_ERROR = 1
 
 
@@ -88,8 +87,8 @@ class RecorderNode(Node):
         self.output = declare(self, 'output', time.strftime('bags/run_%Y%m%d_%H%M%S'),
                               'bag directory to create (must not exist, or be empty)', read_only=True)
         requested = declare(self, 'topics', DEFAULT_TOPICS, 'topics to record', read_only=True)
-        compression = declare(self, 'compression', 'zstd', 'MCAP chunk compression', choices=COMPRESSIONS,
-                              read_only=True)
+        compression = declare(self, 'compression', 'zstd', 'MCAP chunk compression',
+                              choices=tuple(COMPRESSIONS), read_only=True)
         chunk_size = declare(self, 'chunk_size', DEFAULT_CHUNK_SIZE,
                              'uncompressed MCAP chunk size [bytes]; a killed recorder loses the open chunk',
                              minimum=1, integer=True, read_only=True)
