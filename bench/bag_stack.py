@@ -3,13 +3,13 @@
 A realistic 10 s, 1 kHz recording: 10 000 /joint_states, 10 000 /joint_commands
 (sensor_msgs/JointState), 10 000 /clock and 10 /desired windows (trajectory_msgs/JointTrajectory)
 of 1 000 points, as exact CDR bytes (rosbags' serialiser; a raw subscription receives the same
-length). For each writer and chunk compression it reports write throughput [messages/s, up to the
-closed bag], bag directory size [bytes], the chunk compression and chunk count in the MCAP summary,
-and what a SIGKILL leaves: a child process writes 25 000 of the 30 010 messages, waits and is
-killed; the file is then read with the mcap library (seeking reader, then a linear record scan),
-with rosbags' AnyReader and with ``cyl_msgs_util.bag_reader.read_bag``. Finally it times decoding
-every message of the bag with rosbags' ``Typestore.deserialize_cdr`` and with
-``rclpy.serialization.deserialize_message``.
+length). For each writer and chunk compression it reports write throughput [messages/s, up to
+the closed bag; median and best of the repeats, and per CPU second of the process, which a busy
+machine disturbs less], bag directory size [bytes], the chunk compression and chunk count in the
+MCAP summary, and what a SIGKILL leaves: a child process writes 25 000 of the 30 010 messages,
+waits and is killed; the file is then read with the mcap library (seeking reader, then a linear
+record scan), with rosbags' AnyReader and with ``cyl_msgs_util.bag_reader.read_bag``. Finally it times decoding every message of the bag with
+rosbags' ``Typestore.deserialize_cdr`` and with ``rclpy.serialization.deserialize_message``.
 
 Usage: ``.venv/bin/python bench/bag_stack.py [--repeats 3]``; prints a JSON document.
 """
@@ -156,14 +156,15 @@ def chunk_summary(bag: Path) -> dict:
                 statistics.mean(chunk.uncompressed_size for chunk in chunks))}
 
 
-def write_bag(writer_name: str, compression: str, path: Path, messages) -> float:
-    """Write ``messages`` into a new bag at ``path``; return wall time [s] to the closed bag."""
-    started = time.perf_counter()
+def write_bag(writer_name: str, compression: str, path: Path, messages) -> tuple[float, float]:
+    """Write ``messages`` into a new bag at ``path``; return (wall, process CPU) time [s] to the
+    closed bag."""
+    wall_start, cpu_start = time.perf_counter(), time.process_time()
     writer = WRITERS[writer_name](path, compression)
     for topic, ns, raw in messages:
         writer.write(topic, ns, raw)
     writer.close()
-    return time.perf_counter() - started
+    return time.perf_counter() - wall_start, time.process_time() - cpu_start
 
 
 def child_main(writer_name: str, compression: str, path: str) -> None:
@@ -268,15 +269,23 @@ def main() -> None:
     results = {'messages': len(messages), 'cdr_bytes': sum(len(raw) for _, _, raw in messages)}
     with tempfile.TemporaryDirectory(prefix='cyl-bench-bags-') as tmp:
         tmp = Path(tmp)
-        for writer_name, compression in VARIANTS:
-            key = f'{writer_name}_{compression}'
-            seconds = []
-            for repeat in range(args.repeats):
-                bag = tmp / f'{key}_{repeat}'
-                seconds.append(write_bag(writer_name, compression, bag, messages))
+        # Repeats alternate between the variants, so a busy spell of the machine spreads over all.
+        seconds = {variant: [] for variant in VARIANTS}
+        for repeat in range(args.repeats):
+            for writer_name, compression in VARIANTS:
+                bag = tmp / f'{writer_name}_{compression}_{repeat}'
+                seconds[writer_name, compression].append(
+                    write_bag(writer_name, compression, bag, messages))
                 if repeat < args.repeats - 1:
                     shutil.rmtree(bag)
-            results[key] = {'messages_per_s': round(len(messages) / statistics.median(seconds)),
+        for (writer_name, compression), times in seconds.items():
+            key = f'{writer_name}_{compression}'
+            bag = tmp / f'{key}_{args.repeats - 1}'
+            wall, cpu = zip(*times)
+            count = len(messages)
+            results[key] = {'messages_per_s_median': round(count / statistics.median(wall)),
+                            'messages_per_s_best': round(count / min(wall)),
+                            'messages_per_cpu_s_median': round(count / statistics.median(cpu)),
                             'bag_bytes': directory_size(bag)} | chunk_summary(bag)
             killed = tmp / f'{key}_killed'
             results[key]['sigkill'] = kill_mid_write(writer_name, compression, killed)
