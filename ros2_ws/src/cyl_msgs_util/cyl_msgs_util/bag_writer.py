@@ -8,11 +8,12 @@ rosbags' ``rosbag2.Writer`` does the rosbag2 layer: connections, message counts 
 ``metadata.yaml``, ``custom_data``, offered QoS profiles, and each type's ``ros2msg``
 definition and RIHS01 hash from its Jazzy type store. Its MCAP storage is replaced by
 ``McapChunkStorage`` (on the mcap library) because, measured in ``bench/bag_stack.py``
-(rosbags 0.11.9, see ``bench/notes.md``), the library's own is worse here: chunks are fixed at
-1 MiB (a SIGKILL lost the open chunk, 5 000 of 25 000 messages, and the recorder's
+(rosbags 0.11.9, ``bench/notes.md``), the library's own would change the bags: chunks are
+fixed at 1 MiB (a SIGKILL lost the open chunk, 5 000 of 25 000 messages, and the recorder's
 ``chunk_size`` could not shrink that), zstd is its only chunk compression (no ``lz4``),
 channels lack rosbag2's ``topic_type_hash`` metadata, and the file is ``<basename>.mcap``.
-Throughput and size were the same or better with rosbags' storage, so nothing else is kept.
+It was faster (about 1.4x messages per CPU second) and the same size. rosbags' Writer also
+writes its own name as ``ros_distro``, which ``close`` sets back to ``jazzy``.
 """
 
 from __future__ import annotations
