@@ -47,7 +47,8 @@ def test_robust_defaults_follow_the_design_uncertainty(paper):
     assert bounds['phi'] == pytest.approx((0.2 * 9.81 + math.sqrt(3) * 0.9 + math.sqrt(300)) / mu1)
     assert bounds['d'] > 15.0
     overridden = make_controller('robust', paper, phi=3.0, c=10.0)
-    assert overridden.phi == 3.0 and overridden.d == pytest.approx(robust_bounds(paper, 10.0)['d'])
+    assert overridden.params.phi == 3.0
+    assert overridden.params.d == pytest.approx(robust_bounds(paper, 10.0)['d'])
 
 
 def test_lyapunov_function_decreases_in_sign_mode(nominal):

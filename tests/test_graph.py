@@ -1,7 +1,6 @@
 """The ROS 2 graph: lockstep equals the offline engine, run-time switching, parameter refusal, processes."""
 import subprocess
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -80,7 +79,7 @@ def test_invalid_startup_parameter_is_a_configuration_error(ros_domain):
     with isolated_context(ros_domain) as context:
         with pytest.raises(ConfigurationError, match='robust.k'):
             ControllerNode('robust', context=context, parameter_overrides=[Parameter('robust.k', value=-2.0)])
-        with pytest.raises(ConfigurationError, match="unknown scenario key|must be positive"):
+        with pytest.raises(ConfigurationError, match='parameter duration: .*out of range'):
             ControllerNode('pid', context=context, parameter_overrides=[Parameter('duration', value=-1.0)])
 
 
@@ -128,22 +127,13 @@ def test_bad_parameter_on_the_command_line_exits_2(ros_domain, tmp_path):
     assert 'robust.k' in output and 'Traceback' not in output
 
 
-def test_parameter_files_hold_the_paper_setup_and_every_parameter_is_described(paper, ros_domain):
+def test_every_declared_parameter_is_described(ros_domain):
     from cyl_sim.plant_node import PlantNode
-    from rclpy.parameter import parameter_dict_from_yaml_file
+    from cyl_sim.trajectory_node import TrajectoryNode
 
-    share = Path(__file__).parents[1] / 'ros2_ws' / 'src'
-    overrides = []
-    for package in ('cyl_sim', 'cyl_control'):
-        overrides += parameter_dict_from_yaml_file(str(share / package / 'config' / 'paper.yaml'),
-                                                  use_wildcard=True).values()
-    overrides = [Parameter.from_parameter_msg(p) for p in overrides]
     with isolated_context(ros_domain) as context:
-        nodes = [PlantNode(context=context, parameter_overrides=overrides),
-                 ControllerNode('robust', context=context, parameter_overrides=overrides)]
-        assert nodes[0].scenario.config == paper.config
-        assert nodes[1].switch.active.values == make_controller('robust', paper).values
-        for node in nodes:
+        for node in (PlantNode(context=context), TrajectoryNode(context=context),
+                     ControllerNode('robust', context=context)):
             for name in node.get_parameters_by_prefix(''):
                 if name != 'use_sim_time':
                     assert node.describe_parameter(name).description, name

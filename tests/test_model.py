@@ -40,8 +40,8 @@ def test_paper_terms():
     assert sign(0.0) == 0.0 and sign(-2.0) == -1.0 and sign(3.0) == 1.0
 
 
-def test_joint_acceleration_solves_equation_1():
-    plant = Manipulator(PARAMS, Disturbances.paper())
+def test_joint_acceleration_solves_equation_1(paper):
+    plant = Manipulator(PARAMS, paper.plant.disturbances)
     for q, dq in random_states():
         ddq = RNG.normal(size=3)
         t = RNG.uniform(0, 10)
@@ -49,8 +49,8 @@ def test_joint_acceleration_solves_equation_1():
         assert np.allclose(plant.joint_acceleration(t, *q, *dq, *tau), ddq, atol=1e-10)
 
 
-def test_joint_acceleration_accepts_a_batch():
-    plant = Manipulator(PARAMS, Disturbances.paper())
+def test_joint_acceleration_accepts_a_batch(paper):
+    plant = Manipulator(PARAMS, paper.plant.disturbances)
     q, dq, tau = RNG.normal(size=(3, 5)), RNG.normal(size=(3, 5)), RNG.normal(size=(3, 5))
     batch = np.array(plant.joint_acceleration(0.3, *q, *dq, *tau))
     for i in range(5):

@@ -198,7 +198,8 @@ def test_sixty_seconds_free_running_at_1khz_with_the_recorder_loses_nothing(pape
         trajectory = graph.trajectory
         for publisher in (graph.plant.state_publisher, graph.plant.clock_publisher, graph.controller.publisher):
             counting(publisher)
-        published[qos.DESIRED] = trajectory.next_tick // trajectory.window   # windows sent before counting
+        # windows sent before counting
+        published[qos.DESIRED] = trajectory.next_tick // trajectory.settings.window
         counting(trajectory.publisher)
         graph.start()
         graph.spin_until(lambda: False, timeout=300)

@@ -28,13 +28,13 @@ many processes.
     result.rows()      # one dict per instance: controller, mode, k, c, mass_scale, finite, saturated, metrics
 
 The batched controllers (``BATCH_CLASSES``) are ``BatchController`` subclasses of the scalar
-classes, every one built as ``cls(scenario, size, **constants)`` by ``batch_controller``.
+classes, every one built as ``cls(scenario, size, params)`` by ``batch_controller``.
 """
 from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -89,13 +89,14 @@ class BatchController:
     (``class BatchPid(BatchController, PidController)``): that class's constants as (B,) arrays
     (a string constant one value for the batch), its signals (3, B) arrays.
 
-    Built as ``cls(scenario, size, **constants)``; ``size`` (B) is set before the scalar
-    ``__init__`` runs, so a ``reset`` sizing internal state by it works from construction on.
+    Built as ``cls(scenario, size, params)``, ``params`` the scalar class's frozen constants with
+    (B,) arrays; ``size`` (B) is set before the scalar ``__init__`` runs, so a ``reset`` sizing
+    internal state by it works from construction on.
     """
 
-    def __init__(self, scenario, size: int, **constants):
+    def __init__(self, scenario, size: int, params):
         self.size = size
-        super().__init__(scenario, **constants)
+        super().__init__(scenario, params)
 
 
 class BatchRobust(BatchController, RobustController):
@@ -131,7 +132,8 @@ def batch_controller(scenario, controllers: list):
             values[name] = value
         else:
             values[name] = np.array([c.values[name] for c in controllers], dtype=float)
-    return BATCH_CLASSES[first.name](scenario, len(controllers), **values)
+    params = replace(first.params, **values)
+    return BATCH_CLASSES[first.name](scenario, len(controllers), params)
 
 
 class StreamingMetrics:

@@ -17,20 +17,22 @@ import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
-from rclpy.parameter import Parameter as RosParameter
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import desired_points, joint_state_arrays, joint_state_msg
-from cyl_msgs_util.node_support import (ConfigurationError, Diagnostics, declare, guarded, on_sim_time,
-                                        run_node)
+from cyl_msgs_util.node_support import (ConfigurationError, Diagnostics, declare_parameters,
+                                        declare_settings, guarded, on_sim_time, run_node)
+from cyl_msgs_util.parameters import package_schema
 from cyl_sim.integrator import seconds
 from cyl_sim.scenario_parameters import declare_scenario
 
 from .controllers import CONTROLLERS, controller_class
 from .desired_buffer import DesiredBuffer
 from .switching import BumplessSwitch
+
+CONTROLLER_NODE_PARAMETERS = package_schema('cyl_control', 'controller_node')
 
 
 class ControllerNode(Node):
@@ -39,23 +41,14 @@ class ControllerNode(Node):
     def __init__(self, controller: str = 'robust', node_name: str | None = None, **node_options):
         super().__init__(node_name or f'{controller}_controller', **on_sim_time(node_options))
         self.scenario = declare_scenario(self)
-        self.controller_name = declare(self, 'controller', controller, 'the active controller',
-                                       choices=tuple(CONTROLLERS))
-        handover = declare(self, 'handover_time', 0.1,
-                           'bumpless hand-over: decay time of the torque offset after a switch [s]', minimum=0.0)
-        self.desired = DesiredBuffer(round(1e9 * declare(
-            self, 'desired_tolerance', 0.01, 'oldest desired still used for a state without its own [s]',
-            minimum=0.0, maximum=10.0)))
+        self.settings = declare_settings(self, CONTROLLER_NODE_PARAMETERS, controller=controller)
+        self.controller_name = self.settings.controller
+        self.desired = DesiredBuffer(round(1e9 * self.settings.desired_tolerance))
         for name, cls in CONTROLLERS.items():
-            for spec in cls.parameters:
-                # a constant derived from the scenario (default None) is declared unset: it is derived from the
-                # scenario and the other constants (robust d follows c) unless it is given a value
-                default = RosParameter.Type.DOUBLE if spec.default is None else spec.default
-                description = spec.description + (' (unset: derived)' if spec.default is None else '')
-                declare(self, f'{name}.{spec.name}', default, description, minimum=spec.minimum,
-                        maximum=spec.maximum, choices=spec.choices)
+            declare_parameters(self, cls.schema, prefix=name)   # no default: derived, left unset
         try:
-            self.switch = BumplessSwitch(self.build(self.controller_name, {}), handover)
+            self.switch = BumplessSwitch(self.build(self.controller_name, {}),
+                                         self.settings.handover_time)
         except ValueError as error:
             raise ConfigurationError(str(error)) from None
         self.pending_state = None
@@ -70,8 +63,8 @@ class ControllerNode(Node):
         """A controller ``name`` from its declared parameters with ``changes`` (``<name>.<param>``: value); unset
         parameters take the controller's scenario-derived defaults."""
         cls = controller_class(name)
-        values = {p.name: changes.get(f'{name}.{p.name}', self.parameter_value(f'{name}.{p.name}'))
-                  for p in cls.parameters}
+        values = {p: changes.get(f'{name}.{p}', self.parameter_value(f'{name}.{p}'))
+                  for p in cls.schema.names}
         return cls.from_scenario(self.scenario, **{key: value for key, value in values.items() if value is not None})
 
     def parameter_value(self, name: str):

@@ -8,14 +8,11 @@ its own rclpy context; the DDS domain is ``ROS_DOMAIN_ID`` (default 0) and disco
 from __future__ import annotations
 
 import os
-import tempfile
 import time
 from contextlib import ExitStack, contextmanager
-from pathlib import Path
 
 import numpy as np
 import rclpy
-import yaml
 from rclpy.context import Context
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
@@ -27,6 +24,7 @@ from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import desired_points, joint_state_arrays
 from cyl_msgs_util.node_support import spin_until
 from cyl_sim.plant_node import PlantNode
+from cyl_sim.scenario_parameters import scenario_parameters
 from cyl_sim.trajectory_node import TrajectoryNode
 
 from .controller_node import ControllerNode
@@ -85,13 +83,6 @@ def isolated_context(domain_id: int | None = None):
         context.try_shutdown()
 
 
-def scenario_file(config: dict, directory: Path) -> Path:
-    """Write a resolved scenario mapping as YAML, for the nodes' ``scenario`` parameter."""
-    path = directory / f"{config['name']}.yaml"
-    path.write_text(yaml.safe_dump(config))
-    return path
-
-
 PROGRESS_PERIOD = 0.5   #: wall time between progress reports of ``Graph.run`` [s]
 GRAPH_TOPICS = {qos.JOINT_STATES, qos.JOINT_COMMANDS, qos.DESIRED, qos.CLOCK}
 
@@ -125,9 +116,9 @@ class Graph:
 
     def __enter__(self) -> 'Graph':
         settings = self._settings
-        tmp = Path(self._stack.enter_context(tempfile.TemporaryDirectory()))
         context = self._stack.enter_context(isolated_context(settings['domain_id']))
-        common = [Parameter('scenario', value=str(scenario_file(self.scenario.config, tmp)))]
+        common = [Parameter(name, value=value)            # every scenario key, over the paper's
+                  for name, value in scenario_parameters(self.scenario.config).items()]
         self.plant = PlantNode(context=context, parameter_overrides=common + [
             Parameter('mode', value=settings['mode']), Parameter('autostart', value=False),
             Parameter('real_time_factor', value=settings['real_time_factor'])])

@@ -15,7 +15,7 @@ import numpy as np
 class BumplessSwitch:
     """Hosts the active controller; ``switch`` hands over to another at the next ``compute``."""
 
-    def __init__(self, controller, handover_time: float = 0.1):
+    def __init__(self, controller, handover_time: float):
         if not handover_time >= 0.0:
             raise ValueError(f'handover_time must be >= 0, got {handover_time!r}')
         self.active = controller

@@ -1,11 +1,14 @@
 """What every node shell shares: declared parameters with descriptors, diagnostics, and ``main``.
 
-A node's constants are ROS parameters declared with a description and, where one exists, a range.
+A node's constants are ROS parameters declared from its parameter schema
+(``cyl_msgs_util.parameters``): with a description, read_only where they are, a range where one
+exists, and the schema's checks on every value, at start and when set at run time.
 """
 from __future__ import annotations
 
 import array
 import contextlib
+import functools
 import math
 import sys
 import tempfile
@@ -13,57 +16,104 @@ import time
 
 import rclpy
 import rclpy.context
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                SetParametersResult)
 from rclpy.executors import ExternalShutdownException
 from rclpy.parameter import Parameter as RosParameter
 from rclpy.task import Future
 from rclpy.experimental.events_executor import EventsExecutor
 
 from cyl_msgs_util import qos
+from cyl_msgs_util.parameters import ParameterError, ParameterSchema, ParameterSpec
 
 EXIT_CONFIG_ERROR = 2
+ROS_TYPES = {kind: getattr(RosParameter.Type, kind.upper().replace('INT', 'INTEGER'))
+             for kind in ('bool', 'int', 'double', 'string', 'bool_array', 'int_array',
+                          'double_array', 'string_array')}
 
 
-class ConfigurationError(ValueError):
+class ConfigurationError(ParameterError):
     """A node's parameters do not make a valid configuration; the message names the parameter."""
 
 
 def on_sim_time(node_options: dict) -> dict:
-    """``node_options`` with ``use_sim_time`` true unless the caller's overrides set it (every node but the plant,
-    the clock's source, runs on simulation time)."""
+    """``node_options`` with ``use_sim_time`` true unless the caller's overrides set it (every node
+    but the plant, the clock's source, runs on simulation time)."""
     overrides = list(node_options.get('parameter_overrides', []))
     return node_options | {'parameter_overrides': [RosParameter('use_sim_time', value=True)] + overrides}
 
 
-def descriptor(description: str, minimum=None, maximum=None, choices=None, integer=False,
-               read_only=False) -> ParameterDescriptor:
-    """A ParameterDescriptor with a range when bounds are given (rclpy then refuses values outside it)."""
-    text = description + (f" (one of: {', '.join(choices)})" if choices else '')
-    result = ParameterDescriptor(description=text, read_only=read_only)
-    if minimum is not None or maximum is not None:
-        if integer:
-            result.integer_range = [IntegerRange(from_value=int(minimum if minimum is not None else -2 ** 63),
-                                                 to_value=int(maximum if maximum is not None else 2 ** 63 - 1))]
-        else:
-            result.floating_point_range = [FloatingPointRange(
-                from_value=float(minimum if minimum is not None else -math.inf),
-                to_value=float(maximum if maximum is not None else math.inf))]
+def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
+    """The ParameterDescriptor of ``spec``: description (with the choices), read_only and, for a
+    number with bounds, its range (rclpy then refuses values outside it)."""
+    text = spec.description + (f" (one of: {', '.join(spec.choices)})" if spec.choices else '')
+    result = ParameterDescriptor(description=text, read_only=spec.read_only)
+    low, high = spec.range
+    if low is None and high is None:
+        return result
+    if spec.type == 'int':
+        result.integer_range = [IntegerRange(from_value=int(-2 ** 63 if low is None else low),
+                                             to_value=int(2 ** 63 - 1 if high is None else high))]
+    elif spec.type == 'double':
+        result.floating_point_range = [FloatingPointRange(
+            from_value=float(-math.inf if low is None else low),
+            to_value=float(math.inf if high is None else high))]
     return result
 
 
-def declare(node, name: str, default, description: str, **limits):
-    """Declare one parameter and return its value; a value of the wrong type is a ConfigurationError."""
-    try:
-        value = node.declare_parameter(name, default, descriptor(description, **limits)).value
-    except (rclpy.exceptions.InvalidParameterTypeException, rclpy.exceptions.InvalidParameterValueException,
-            TypeError) as error:
-        raise ConfigurationError(f'parameter {name}: {error}') from None
-    if isinstance(value, array.array):       # rclpy returns DOUBLE_ARRAY / INTEGER_ARRAY values as array.array
+def declare_parameters(node, schema: ParameterSchema, prefix: str = '', defaults=None) -> dict:
+    """Declare every parameter of ``schema`` on ``node`` (as ``<prefix>.<name>`` with a prefix)
+    with its descriptor and default (``defaults``, by schema name, supply or replace some); return
+    the checked values by schema name, None where unset. A refused value is a ConfigurationError
+    naming the parameter; a value set later (``ros2 param set``) that the schema refuses is refused
+    with that message as the reason."""
+    values, specs = {}, {}
+    for spec in schema:
+        name = f'{prefix}.{spec.name}' if prefix else spec.name
+        default = (defaults or {}).get(spec.name, spec.default)
+        initial = (ROS_TYPES[spec.type] if default is None
+                   else _ros_value(_checked(spec, name, default)))
+        try:
+            value = node.declare_parameter(name, initial, descriptor(spec)).value
+        except (rclpy.exceptions.InvalidParameterTypeException,
+                rclpy.exceptions.InvalidParameterValueException, TypeError) as error:
+            raise ConfigurationError(f'parameter {name}: {error}') from None
+        values[spec.name] = _checked(spec, name, value)
+        specs[name] = spec
+    node.add_on_set_parameters_callback(functools.partial(_refuse_invalid, specs))
+    return values
+
+
+def declare_settings(node, schema: ParameterSchema, prefix: str = '', **defaults):
+    """``declare_parameters`` (``defaults`` by keyword); the schema's frozen value object."""
+    return schema.frozen(declare_parameters(node, schema, prefix, defaults))
+
+
+def _ros_value(value):
+    """A checked value as rclpy takes it: arrays as lists."""
+    return list(value) if isinstance(value, tuple) else value
+
+
+def _checked(spec: ParameterSpec, name: str, value):
+    if value is None:
+        return None
+    if isinstance(value, array.array):      # rclpy gives DOUBLE_ARRAY, INTEGER_ARRAY that way
         value = value.tolist()
-    choices = limits.get('choices')
-    if choices and value not in choices:
-        raise ConfigurationError(f"parameter {name} must be one of {', '.join(choices)}, got {value!r}")
-    return value
+    try:
+        return spec.check(value, f'parameter {name}')
+    except ParameterError as error:
+        raise ConfigurationError(str(error)) from None
+
+
+def _refuse_invalid(specs: dict, parameters) -> SetParametersResult:
+    """on-set-parameters callback: refuse the first value the schema refuses, with its message."""
+    for parameter in parameters:
+        if parameter.name in specs:
+            try:
+                _checked(specs[parameter.name], parameter.name, parameter.value)
+            except ConfigurationError as error:
+                return SetParametersResult(successful=False, reason=str(error))
+    return SetParametersResult(successful=True)
 
 
 def print_help(node_class, args) -> None:

@@ -22,11 +22,13 @@ from rclpy.parameter import Parameter
 from rclpy.task import Future
 
 from cyl_msgs_util.bag_reader import bag_info, message_class, read_bag
-from cyl_msgs_util.node_support import ConfigurationError, declare, end, run_node, spin_until
+from cyl_msgs_util.node_support import ConfigurationError, declare_settings, end, run_node, spin_until
+from cyl_msgs_util.parameters import package_schema
 from cyl_msgs_util.recorder_node import topic_qos
 
 TICK_PERIOD = 0.001   # s of wall time between checks for due messages
-START_DELAY = 0.5     # s of wall time from creating the publishers to the first message, by default
+PLAYER_PARAMETERS = package_schema('cyl_msgs_util', 'player')
+START_DELAY = PLAYER_PARAMETERS['start_delay'].default   #: default wait for the first message [s]
 
 
 class PlayerNode(Node):
@@ -38,25 +40,19 @@ class PlayerNode(Node):
 
     def __init__(self, **node_options):
         super().__init__('player', **node_options)
-        self.bag = declare(self, 'bag', '', 'bag directory or .mcap file to replay', read_only=True)
-        self.rate = declare(self, 'rate', 1.0, 'replay speed: bag seconds per wall second', minimum=1e-3,
-                            maximum=1e3, read_only=True)
-        requested = declare(self, 'topics', Parameter.Type.STRING_ARRAY, 'topics to replay (unset or empty: all)',
-                            read_only=True)
-        self.loop = declare(self, 'loop', False, 'start again after the last message', read_only=True)
-        start_delay = declare(self, 'start_delay', START_DELAY,
-                              'wall time from creating the publishers to the first message [s]', minimum=0.0,
-                              maximum=60.0, read_only=True)
-        if not self.bag:
+        self.settings = settings = declare_settings(self, PLAYER_PARAMETERS)
+        if not settings.bag:
             raise ConfigurationError('parameter bag: no bag given')
         try:
-            recorded = bag_info(self.bag)['topics']
+            recorded = bag_info(settings.bag)['topics']
         except (OSError, McapError) as error:      # no such bag, or not an MCAP file
-            raise ConfigurationError(f'parameter bag: cannot read {self.bag}: {error}') from None
-        selected = [self.resolve_topic_name(topic) for topic in requested or () if topic] or list(recorded)
+            message = f'parameter bag: cannot read {settings.bag}: {error}'
+            raise ConfigurationError(message) from None
+        requested = [self.resolve_topic_name(topic) for topic in settings.topics or () if topic]
+        selected = requested or list(recorded)
         missing = [topic for topic in selected if topic not in recorded]
         if missing:
-            self.get_logger().warning(f"not in {self.bag}: {', '.join(missing)}")
+            self.get_logger().warning(f"not in {settings.bag}: {', '.join(missing)}")
         self.topics = [topic for topic in selected if topic in recorded]
         self.publishers_by_topic = {}
         for topic in self.topics:
@@ -64,23 +60,24 @@ class PlayerNode(Node):
             try:
                 msg_type = message_class(type_name)
             except (ImportError, AttributeError, ValueError) as error:
-                raise ConfigurationError(f'bag {self.bag}: topic {topic}: message type {type_name!r} is not '
-                                         f'installed ({error})') from None
+                raise ConfigurationError(f'bag {settings.bag}: topic {topic}: message type '
+                                         f'{type_name!r} is not installed ({error})') from None
             self.publishers_by_topic[topic] = self.create_publisher(msg_type, topic, topic_qos(topic))
         self.counts = dict.fromkeys(self.topics, 0)
         self.finished = Future()     #: completes after the last message (result: the exit status)
         if sum(recorded[topic]['message_count'] for topic in self.topics) == 0:
-            self.get_logger().warning(f'nothing to replay in {self.bag}')
+            self.get_logger().warning(f'nothing to replay in {settings.bag}')
             end(self.finished)
             return
-        self.start(time.monotonic_ns() + round(start_delay * 1e9))
+        self.start(time.monotonic_ns() + round(settings.start_delay * 1e9))
         # Wall clock: the player publishes /clock itself, so a timer on simulation time would never fire.
         self.timer = self.create_timer(TICK_PERIOD, self.publish_due, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(f"replaying {', '.join(self.topics)} from {self.bag} at rate {self.rate:g}")
+        self.get_logger().info(f"replaying {', '.join(self.topics)} from {settings.bag} "
+                               f"at rate {settings.rate:g}")
 
     def start(self, wall_start_ns: int) -> None:
         """Play the bag from its first message, which is due at ``wall_start_ns`` (time.monotonic_ns)."""
-        self.messages = read_bag(self.bag, self.topics)
+        self.messages = read_bag(self.settings.bag, self.topics)
         self.pending = next(self.messages)
         self.bag_start_ns = self.pending.log_time_ns
         self.wall_start_ns = wall_start_ns
@@ -88,7 +85,7 @@ class PlayerNode(Node):
     def publish_due(self) -> None:
         """Publish every message whose log-time offset, divided by ``rate``, has elapsed on the wall clock."""
         now_ns = time.monotonic_ns()
-        bag_elapsed_ns = (now_ns - self.wall_start_ns) * self.rate
+        bag_elapsed_ns = (now_ns - self.wall_start_ns) * self.settings.rate
         while self.pending is not None and self.pending.log_time_ns - self.bag_start_ns <= bag_elapsed_ns:
             # Publisher.publish takes bytes as a serialised message (rcl_publish_serialized_message).
             self.publishers_by_topic[self.pending.topic].publish(self.pending.raw)
@@ -96,12 +93,13 @@ class PlayerNode(Node):
             self.pending = next(self.messages, None)
         if self.pending is not None:
             return
-        if self.loop:
+        if self.settings.loop:
             self.start(now_ns)
         else:
             self.timer.cancel()
             end(self.finished)
-            self.get_logger().info(f'replayed {sum(self.counts.values())} messages from {self.bag}')
+            self.get_logger().info(f'replayed {sum(self.counts.values())} messages from '
+                                   f'{self.settings.bag}')
 
 
 def replay(bag, rate: float = 1.0, topics=None, context: Context | None = None) -> dict[str, int]:

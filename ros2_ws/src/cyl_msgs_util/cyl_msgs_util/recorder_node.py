@@ -26,8 +26,9 @@ from rclpy.task import Future
 
 from cyl_msgs_util import qos
 from cyl_msgs_util.bag_reader import message_class
-from cyl_msgs_util.bag_writer import COMPRESSIONS, DEFAULT_CHUNK_SIZE, BagWriter, OfferedQos
-from cyl_msgs_util.node_support import ConfigurationError, declare, end, run_node
+from cyl_msgs_util.bag_writer import DEFAULT_CHUNK_SIZE, BagWriter, OfferedQos
+from cyl_msgs_util.node_support import ConfigurationError, declare_settings, end, run_node
+from cyl_msgs_util.parameters import package_schema
 
 #: Message type and publisher QoS of the workbench's own topics.
 WORKBENCH_TOPICS = {
@@ -46,6 +47,7 @@ OTHER_TOPIC_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliab
 #: samples as they fill: 10 000 cost a few MB here.
 RECEIVE_DEPTH = 10_000
 DISCOVERY_PERIOD = 0.1   # s of wall time between graph polls for topics outside the workbench
+RECORDER_PARAMETERS = package_schema('cyl_msgs_util', 'recorder')
 EXIT_WRITE_ERROR = 1
 
 
@@ -84,26 +86,21 @@ class RecorderNode(Node):
 
     def __init__(self, **node_options):
         super().__init__('recorder', **node_options)
-        self.output = declare(self, 'output', time.strftime('bags/run_%Y%m%d_%H%M%S'),
-                              'bag directory to create (must not exist, or be empty)', read_only=True)
-        requested = declare(self, 'topics', DEFAULT_TOPICS, 'topics to record', read_only=True)
-        compression = declare(self, 'compression', 'zstd', 'MCAP chunk compression',
-                              choices=tuple(COMPRESSIONS), read_only=True)
-        chunk_size = declare(self, 'chunk_size', DEFAULT_CHUNK_SIZE,
-                             'uncompressed MCAP chunk size [bytes]; a killed recorder loses the open chunk',
-                             minimum=1, integer=True, read_only=True)
-        custom = declare(self, 'custom_data', [''], 'KEY=VALUE pairs stored in the bag metadata (custom_data)',
-                         read_only=True)
+        settings = declare_settings(self, RECORDER_PARAMETERS, topics=DEFAULT_TOPICS,
+                                    output=time.strftime('bags/run_%Y%m%d_%H%M%S'),
+                                    chunk_size=DEFAULT_CHUNK_SIZE)
+        self.output = settings.output
         try:
-            custom_data = dict(pair.split('=', 1) for pair in custom if pair)
+            custom_data = dict(pair.split('=', 1) for pair in settings.custom_data if pair)
         except ValueError:
-            raise ConfigurationError(f'parameter custom_data: entries must be KEY=VALUE, got {custom!r}') from None
-        topics = list(dict.fromkeys(self.resolve_topic_name(topic) for topic in requested if topic))
+            raise ConfigurationError('parameter custom_data: entries must be KEY=VALUE, got '
+                                     f'{list(settings.custom_data)!r}') from None
+        topics = list(dict.fromkeys(self.resolve_topic_name(t) for t in settings.topics if t))
         if not topics:
             raise ConfigurationError('parameter topics: no topic to record')
         try:
-            self.writer = BagWriter(self.output, compression=compression, chunk_size=chunk_size,
-                                    custom_data=custom_data)
+            self.writer = BagWriter(self.output, compression=settings.compression,
+                                    chunk_size=settings.chunk_size, custom_data=custom_data)
         except OSError as error:
             raise ConfigurationError(f'parameter output: cannot record to {error.filename or self.output}: '
                                      f'{error.strerror or error}') from None
@@ -120,7 +117,8 @@ class RecorderNode(Node):
             self.discovery_timer = self.create_timer(DISCOVERY_PERIOD, self.discover_topics,
                                                      clock=Clock(clock_type=ClockType.STEADY_TIME))
             self.discover_topics()
-        self.get_logger().info(f"recording {', '.join(topics)} to {self.output} ({compression})")
+        self.get_logger().info(f"recording {', '.join(topics)} to {self.output} "
+                               f"({settings.compression})")
 
     def subscribe(self, topic: str, type_name: str, profile: QoSProfile, offered: OfferedQos) -> None:
         """Add ``topic`` to the bag and subscribe to its serialised messages."""

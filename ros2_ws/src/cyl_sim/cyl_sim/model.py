@@ -77,11 +77,6 @@ class Disturbances:
         if min(self.viscous) < 0.0 or min(self.static) < 0.0:
             raise ValueError('friction coefficients must be non-negative')
 
-    @classmethod
-    def paper(cls) -> 'Disturbances':
-        """F_d = 0.9 I, F_s = 0.9, T_d = [10 sin t, 10, 10] (Eq. 34-36)."""
-        return cls(viscous=(0.9,) * 3, static=(0.9,) * 3, external=(10.0,) * 3)
-
 
 def inertia_diagonal(params: ManipulatorParameters, q) -> np.ndarray:
     """The diagonal of M(q) (Eq. 31 is diagonal) [kg m^2, kg, kg]."""

@@ -23,11 +23,12 @@ from sensor_msgs.msg import JointState
 
 from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import clock_msg, joint_state_msg, stamp_to_ns
-from cyl_msgs_util.node_support import ConfigurationError, Diagnostics, declare, guarded, run_node
+from cyl_msgs_util.node_support import (ConfigurationError, Diagnostics, declare_settings, guarded,
+                                        run_node)
 
-from .safety import SafetyLimits
+from .safety import PLANT_PARAMETERS, SafetyLimits
 from .scenario_parameters import declare_scenario
-from .stepping import MODES, SAFE_ACTIONS, PlantStepper
+from .stepping import PlantStepper
 
 
 class PlantNode(Node):
@@ -37,52 +38,27 @@ class PlantNode(Node):
         super().__init__('plant', **node_options)
         self.scenario = declare_scenario(self)
         period = self.scenario.period
-        self.mode = declare(self, 'mode', 'lockstep', 'stepping: lockstep (wait for each command) or free_running',
-                            choices=MODES, read_only=True)
-        self.real_time_factor = declare(self, 'real_time_factor', 1.0,
-                                        'free running: simulated seconds per wall second', minimum=1e-3,
-                                        maximum=1e3, read_only=True)
-        self.resend_period = declare(self, 'resend_period', 0.2,
-                                     'lockstep: wall time before an unanswered state is published again [s]',
-                                     minimum=1e-3, maximum=60.0, read_only=True)
-        self.lockstep_timeout = declare(self, 'lockstep_timeout', 10.0,
-                                        'lockstep: wall time without an answer before the run stops with an '
-                                        'error [s]', minimum=1e-3, read_only=True)
-        self.command_timeout = declare(self, 'command_timeout', 2.0 * period,
-                                       'free running: simulation time without a valid command before the '
-                                       'watchdog applies safe_action [s]', minimum=0.0)
-        self.safe_action = declare(self, 'safe_action', 'zero', 'watchdog action: zero torque or nominal gravity '
-                                   'compensation', choices=SAFE_ACTIONS)
-        self.autostart = declare(self, 'autostart', True,
-                                 'start by itself once wait_for_subscribers listen on /joint_states; false waits '
-                                 'for start() (a runner that first waits for discovery)', read_only=True)
-        self.wait_for_subscribers = declare(self, 'wait_for_subscribers', 1,
-                                            'autostart: /joint_states subscribers to wait for before the first '
-                                            'state', minimum=0, maximum=1000, integer=True, read_only=True)
+        self.settings = settings = declare_settings(self, PLANT_PARAMETERS,
+                                                    command_timeout=2.0 * period)
         try:
-            limits = SafetyLimits(
-                torque_limit=tuple(declare(self, 'torque_limit', list(SafetyLimits.torque_limit),
-                                           'per-joint torque limit |tau_i| [N m, N, N]; commands are clamped',
-                                           read_only=True)),
-                radial_range=tuple(declare(self, 'radial_range', list(SafetyLimits.radial_range),
-                                           'allowed radial extension [r_min, r_max] of q2 [m]', read_only=True)),
-                vertical_range=tuple(declare(self, 'vertical_range', list(SafetyLimits.vertical_range),
-                                             'allowed vertical stroke [z_min, z_max] of q3 [m]', read_only=True)))
+            limits = SafetyLimits(settings.torque_limit, settings.radial_range, settings.vertical_range)
         except ValueError as error:
             raise ConfigurationError(str(error)) from None
-        self.stepper = PlantStepper(self.scenario, limits, self.mode, self.command_timeout, self.safe_action,
-                                    self.lockstep_timeout, self.resend_period)
+        self.stepper = PlantStepper(self.scenario, limits, settings.mode, settings.command_timeout,
+                                    settings.safe_action, settings.lockstep_timeout,
+                                    settings.resend_period)
         self.started = False
         self.finished = Future()         #: completes when the run ends (result: the exit status)
         self.state_publisher = self.create_publisher(JointState, qos.JOINT_STATES, qos.CONTROL_QOS)
         self.clock_publisher = self.create_publisher(Clock, qos.CLOCK, qos.CLOCK_QOS)
         self.diagnostics = Diagnostics(self)
         self.create_subscription(JointState, qos.JOINT_COMMANDS, guarded(self, self.on_command), qos.CONTROL_QOS)
-        timer_period = self.resend_period if self.mode == 'lockstep' else period / self.real_time_factor
+        lockstep = settings.mode == 'lockstep'
+        timer_period = settings.resend_period if lockstep else period / settings.real_time_factor
         self.timer = self.create_timer(timer_period, guarded(self, self.on_timer))
         self.create_timer(1.0, guarded(self, self.report_status))
-        self.get_logger().info(f'{self.mode} plant, scenario {self.scenario.name}: {self.scenario.num_ticks} ticks '
-                               f'of {period * 1e3:g} ms')
+        self.get_logger().info(f'{settings.mode} plant, scenario {self.scenario.name}: '
+                               f'{self.scenario.num_ticks} ticks of {period * 1e3:g} ms')
 
     @property
     def plant(self):
@@ -103,12 +79,13 @@ class PlantNode(Node):
     def publish_state(self) -> None:
         """Publish /clock and /joint_states for the current tick (once the run has started)."""
         if not self.started:
-            if not self.autostart:
+            if not self.settings.autostart:
                 return
             listening = self.state_publisher.get_subscription_count()
-            if listening < self.wait_for_subscribers:
-                self.get_logger().info(f'waiting for {self.wait_for_subscribers} subscribers on '
-                                       f'{qos.JOINT_STATES} ({listening} so far)', throttle_duration_sec=5.0)
+            if listening < self.settings.wait_for_subscribers:
+                self.get_logger().info(f'waiting for {self.settings.wait_for_subscribers} '
+                                       f'subscribers on {qos.JOINT_STATES} ({listening} so far)',
+                                       throttle_duration_sec=5.0)
                 return
             self.started = True
             self.stepper.start(time.monotonic())
@@ -145,8 +122,10 @@ class PlantNode(Node):
 
     def report_watchdog(self) -> None:
         if self.stepper.watchdog_active:
-            self.get_logger().warning(f'no valid command for {self.command_timeout:g} s: applying {self.safe_action}')
-            self.diagnostics.report(Diagnostics.WARN, f'watchdog: no valid command, {self.safe_action} torque',
+            action = self.settings.safe_action
+            self.get_logger().warning(f'no valid command for {self.settings.command_timeout:g} s: '
+                                      f'applying {action}')
+            self.diagnostics.report(Diagnostics.WARN, f'watchdog: no valid command, {action} torque',
                                     time_ns=self.stepper.watchdog_since_ns,
                                     last_command_ns=self.stepper.gate.last_admitted_stamp)
         else:

@@ -15,17 +15,20 @@ from dataclasses import dataclass
 import numpy as np
 
 from cyl_msgs_util.interface import JOINT_NAMES, joint_order
+from cyl_msgs_util.parameters import package_schema
 
 REFUSAL_REASONS = ('non_finite', 'wrong_length', 'unknown_joints', 'stale', 'future', 'duplicate')
+PLANT_PARAMETERS = package_schema('cyl_sim', 'plant')    #: the plant's schema: limits' defaults
 
 
 @dataclass(frozen=True)
 class SafetyLimits:
-    """Torque limits and the workspace box. The defaults are generous: tighten them for a real robot."""
+    """Torque limits and the workspace box; the defaults, the plant's parameter defaults, are
+    generous: tighten them for a real robot."""
 
-    torque_limit: tuple = (500.0, 500.0, 500.0)   #: |tau_i| bound [N m, N, N]
-    radial_range: tuple = (-1.0, 2.0)             #: [r_min, r_max] for q2 [m]
-    vertical_range: tuple = (-1.0, 2.0)           #: [z_min, z_max] for q3 [m]
+    torque_limit: tuple = PLANT_PARAMETERS['torque_limit'].default   #: |tau_i| bound [N m, N, N]
+    radial_range: tuple = PLANT_PARAMETERS['radial_range'].default   #: [r_min, r_max] of q2 [m]
+    vertical_range: tuple = PLANT_PARAMETERS['vertical_range'].default   #: [z_min, z_max] of q3
 
     def __post_init__(self):
         if len(self.torque_limit) != 3 or not all(v > 0 and math.isfinite(v) for v in self.torque_limit):

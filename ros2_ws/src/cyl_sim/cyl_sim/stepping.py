@@ -20,10 +20,11 @@ from typing import NamedTuple
 import numpy as np
 
 from .model import gravity_vector
-from .safety import CommandGate, SafetyLimits, StateOutOfBounds
+from .safety import PLANT_PARAMETERS, CommandGate, SafetyLimits, StateOutOfBounds
 
-MODES = ('lockstep', 'free_running')
-SAFE_ACTIONS = ('zero', 'gravity')
+MODES = PLANT_PARAMETERS['mode'].choices
+SAFE_ACTIONS = PLANT_PARAMETERS['safe_action'].choices
+_DEFAULTS = PLANT_PARAMETERS.defaults        #: the plant node's parameter defaults
 
 
 class CommandOutcome(NamedTuple):
@@ -40,9 +41,11 @@ class PlantStepper:
     safe action is applied. ``command_timeout`` [s] and ``safe_action`` may be changed between calls.
     """
 
-    def __init__(self, scenario, limits: SafetyLimits = SafetyLimits(), mode: str = 'lockstep',
-                 command_timeout: float = 0.0, safe_action: str = 'zero', lockstep_timeout: float = 10.0,
-                 resend_period: float = 0.2):
+    def __init__(self, scenario, limits: SafetyLimits = SafetyLimits(),
+                 mode: str = _DEFAULTS['mode'], command_timeout: float = 0.0,
+                 safe_action: str = _DEFAULTS['safe_action'],
+                 lockstep_timeout: float = _DEFAULTS['lockstep_timeout'],
+                 resend_period: float = _DEFAULTS['resend_period']):
         if mode not in MODES:
             raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
         self.scenario = scenario

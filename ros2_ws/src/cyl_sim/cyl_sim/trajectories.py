@@ -51,11 +51,6 @@ def sinusoid(offset, amplitude, frequency: float = 1.0, phase: float = 0.0) -> S
     return SumOfSines(offset, [(amplitude, frequency, phase)])
 
 
-def paper_reference() -> SumOfSines:
-    """q_d(t) = [0.5 sin t, 0.4 + 0.1 sin t, 0.3 + 0.1 sin t]."""
-    return sinusoid(offset=[0.0, 0.4, 0.3], amplitude=[0.5, 0.1, 0.1])
-
-
 class Quintic:
     """Point-to-point quintic from ``start`` to ``goal`` in ``duration`` s, at rest at both ends, then holding."""
 

@@ -14,10 +14,13 @@ from trajectory_msgs.msg import JointTrajectory
 
 from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import desired_window_msg
-from cyl_msgs_util.node_support import declare, end, guarded, on_sim_time, run_node
+from cyl_msgs_util.node_support import declare_settings, end, guarded, on_sim_time, run_node
+from cyl_msgs_util.parameters import package_schema
 
 from .integrator import seconds
 from .scenario_parameters import declare_scenario
+
+TRAJECTORY_PARAMETERS = package_schema('cyl_sim', 'trajectory')
 
 
 class TrajectoryNode(Node):
@@ -26,21 +29,19 @@ class TrajectoryNode(Node):
     def __init__(self, **node_options):
         super().__init__('trajectory', **on_sim_time(node_options))
         self.scenario = declare_scenario(self)
-        self.window = declare(self, 'window', 1000, 'points per /desired message (one per control tick)',
-                              minimum=1, maximum=100_000, integer=True, read_only=True)
-        poll_period = declare(self, 'poll_period', 0.005, 'wall time between checks of simulation time [s]',
-                              minimum=1e-4, maximum=1.0, read_only=True)
+        self.settings = declare_settings(self, TRAJECTORY_PARAMETERS)
         self.publisher = self.create_publisher(JointTrajectory, qos.DESIRED, qos.DESIRED_QOS)
         self.next_tick = 0
         self.finished = Future()     #: completes once the run's last point is published and due
         self.publish_window()
         # a wall-clock timer: a simulation-time timer would not fire before /clock arrives
-        self.create_timer(poll_period, guarded(self, self.publish_due), clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(self.settings.poll_period, guarded(self, self.publish_due),
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def publish_window(self) -> None:
         """Publish the points of ticks next_tick .. next_tick + window - 1 (not past the run's last tick)."""
         period_ns, last = self.scenario.period_ns, self.scenario.num_ticks
-        ticks = range(self.next_tick, min(self.next_tick + self.window, last + 1))
+        ticks = range(self.next_tick, min(self.next_tick + self.settings.window, last + 1))
         sample = self.scenario.trajectory.sample
         self.publisher.publish(desired_window_msg(self.next_tick * period_ns, period_ns,
                                                   [sample(seconds(k * period_ns)) for k in ticks]))
@@ -49,7 +50,8 @@ class TrajectoryNode(Node):
     def publish_due(self) -> None:
         """Publish windows until the published points reach half a window past the current simulation time."""
         tick = self.get_clock().now().nanoseconds // self.scenario.period_ns
-        while self.next_tick <= self.scenario.num_ticks and tick >= self.next_tick - self.window // 2:
+        half = self.settings.window // 2
+        while self.next_tick <= self.scenario.num_ticks and tick >= self.next_tick - half:
             self.publish_window()
         if tick >= self.scenario.num_ticks:
             end(self.finished)

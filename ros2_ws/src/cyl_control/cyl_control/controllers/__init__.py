@@ -1,6 +1,6 @@
 """The controllers, by name: ``make_controller('robust', scenario, mode='sign')``."""
 from .adaptive_optimal import AdaptiveOptimalController
-from .base import Controller, Parameter
+from .base import Controller, controller_schema
 from .fopid import FopidController
 from .pid import PidController
 from .robust import RobustController
@@ -21,4 +21,4 @@ def make_controller(name: str, scenario, **overrides) -> Controller:
     return controller_class(name).from_scenario(scenario, **overrides)
 
 
-__all__ = ['CONTROLLERS', 'Controller', 'Parameter', 'controller_class', 'make_controller']
+__all__ = ['CONTROLLERS', 'Controller', 'controller_class', 'controller_schema', 'make_controller']

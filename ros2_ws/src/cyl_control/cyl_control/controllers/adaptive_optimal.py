@@ -25,7 +25,7 @@ import numpy as np
 
 from cyl_sim.model import LumpedParameters, coriolis_matrix, inertia_matrix, regressor
 
-from .base import Controller, Parameter
+from .base import Controller, controller_schema
 
 
 def lqr_gain(A, B, Q, R):
@@ -49,27 +49,15 @@ class AdaptiveOptimalController(Controller):
     """LQR feedback re-solved on the estimated model, with gradient estimation of theta (module docstring)."""
 
     name = 'adaptive_optimal'
-    parameters = (
-        Parameter('q_position', 1.0e4, 'LQR state weight on position error', minimum=1e-9),
-        Parameter('q_velocity', 1.0, 'LQR state weight on velocity error', minimum=0.0),
-        Parameter('r', 0.1, 'LQR input weight', minimum=1e-9),
-        Parameter('riccati_period', 0.01, 'time between Riccati re-solves [s]', minimum=0.0),
-        Parameter('adaptation_gain', 2.0, 'Gamma = adaptation_gain I of the parameter update', minimum=0.0),
-        Parameter('theta_min_ratio', 0.2, 'lower projection bound on the estimates, x nominal', minimum=0.0),
-        Parameter('theta_max_ratio', 5.0, 'upper projection bound on the estimates, x nominal', minimum=1.0),
-    )
+    schema = controller_schema(name)
 
-    def __init__(self, scenario, q_position, q_velocity, r, riccati_period, adaptation_gain,
-                 theta_min_ratio, theta_max_ratio):
-        super().__init__(scenario, q_position=q_position, q_velocity=q_velocity, r=r, riccati_period=riccati_period,
-                         adaptation_gain=adaptation_gain, theta_min_ratio=theta_min_ratio,
-                         theta_max_ratio=theta_max_ratio)
-        self.Q = np.diag([q_position] * 3 + [q_velocity] * 3)
-        self.R = r * np.eye(3)
-        self.resolve_every = max(1, round(riccati_period / self.period))
-        self.adaptation_gain = adaptation_gain
+    def __init__(self, scenario, params):
+        super().__init__(scenario, params)
+        self.Q = np.diag([params.q_position] * 3 + [params.q_velocity] * 3)
+        self.R = params.r * np.eye(3)
+        self.resolve_every = max(1, round(params.riccati_period / self.period))
         theta0 = self.nominal.linear_parameters()
-        self.theta_bounds = (theta_min_ratio * theta0, theta_max_ratio * theta0)
+        self.theta_bounds = (params.theta_min_ratio * theta0, params.theta_max_ratio * theta0)
         self.reset()
 
     def reset(self) -> None:
@@ -94,5 +82,6 @@ class AdaptiveOptimalController(Controller):
         Y = regressor(model, q, dq, dq_r, ddq_r)
         tau = Y @ self.theta - self.gain @ np.concatenate([position_error, velocity_error])
         s = dq - dq_r
-        self.theta = np.clip(self.theta - self.period * self.adaptation_gain * (Y.T @ s), *self.theta_bounds)
+        step = self.period * self.params.adaptation_gain * (Y.T @ s)
+        self.theta = np.clip(self.theta - step, *self.theta_bounds)
         return tau

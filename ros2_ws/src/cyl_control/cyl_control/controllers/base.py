@@ -1,53 +1,33 @@
 """The one controller interface: ``reset()`` and ``compute(t, q, dq, q_d, dq_d, ddq_d) -> tau``.
 
-Each controller declares its constants as ``Parameter`` descriptors (default, description, range); the offline
-engine, the CLI and the ROS node shell all build controllers through ``from_scenario`` from those declarations.
+Each controller's constants are declared in its parameter schema
+(``cyl_control/parameters/<name>.yaml``: default, description, range); the offline engine, the CLI
+and the ROS node shell all build controllers through ``from_scenario``, which checks the values
+against the schema and hands the controller its frozen value object ``params``
+(``self.params.kp``).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
-from dataclasses import dataclass
 from itertools import chain
 
 import numpy as np
 
+from cyl_msgs_util.parameters import ParameterSchema, package_schema
 from cyl_sim.model import NUM_JOINTS
 
 
-@dataclass(frozen=True)
-class Parameter:
-    """A controller constant: name, default, description and allowed range or choices."""
-
-    name: str
-    default: object               #: a number or string; None when derived from the scenario (see ``defaults``)
-    description: str
-    minimum: float | None = None  #: inclusive lower bound
-    maximum: float | None = None  #: inclusive upper bound
-    choices: tuple | None = None  #: allowed string values
-    integer: bool = False
-
-    def check(self, value):
-        """The value, converted, or ValueError naming the parameter and what it allows."""
-        if self.choices is not None:
-            if value not in self.choices:
-                raise ValueError(f"parameter {self.name} must be one of {', '.join(self.choices)}, got {value!r}")
-            return value
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            raise ValueError(f'parameter {self.name} must be a finite number, got {value!r}')
-        if self.integer and int(value) != value:
-            raise ValueError(f'parameter {self.name} must be a whole number, got {value!r}')
-        if self.minimum is not None and value < self.minimum:
-            raise ValueError(f'parameter {self.name} must be >= {self.minimum}, got {value!r}')
-        if self.maximum is not None and value > self.maximum:
-            raise ValueError(f'parameter {self.name} must be <= {self.maximum}, got {value!r}')
-        return int(value) if self.integer else float(value)
+def controller_schema(name: str) -> ParameterSchema:
+    """The parameter schema of the controller ``name`` (``cyl_control/parameters/<name>.yaml``)."""
+    return package_schema('cyl_control', name)
 
 
 class Controller:
     """Base of every controller: validated inputs in, joint torques [N m, N, N] out."""
 
     name = ''
-    parameters: tuple = ()
+    schema: ParameterSchema       #: the controller's constants (``controller_schema(name)``)
     #: ``torque`` receives float arrays of shape (3,); False: lists of three floats, for a law written per
     #: component (which the batch engine also runs on the rows of (3, B) arrays)
     array_inputs = True
@@ -56,23 +36,25 @@ class Controller:
     def defaults(cls, scenario, overrides=None) -> dict:
         """Default parameter values; a controller whose defaults derive from the scenario (and from the
         overridden values) overrides this."""
-        return {p.name: p.default for p in cls.parameters}
+        return cls.schema.defaults
 
     @classmethod
     def from_scenario(cls, scenario, **overrides) -> 'Controller':
-        """A controller for ``scenario`` (its nominal model and control period) with some parameters overridden."""
-        known = {p.name: p for p in cls.parameters}
-        unknown = set(overrides) - set(known)
-        if unknown:
-            raise ValueError(f"unknown {cls.name} parameter {sorted(unknown)[0]}; allowed: {', '.join(known)}")
-        values = cls.defaults(scenario, overrides) | overrides
-        checked = {name: known[name].check(value) for name, value in values.items()}
-        return cls(scenario, **checked)
+        """A controller for ``scenario`` (its nominal model and control period) with some
+        parameters overridden; a value the schema refuses is a ValueError (ParameterError) naming
+        the parameter."""
+        checked = cls.schema.check(overrides)
+        return cls(scenario, cls.schema.frozen(cls.defaults(scenario, checked) | checked))
 
-    def __init__(self, scenario, **values):
+    def __init__(self, scenario, params):
         self.nominal = scenario.nominal
         self.period = scenario.period
-        self.values = values
+        self.params = params          #: the frozen constants (``schema.frozen``)
+
+    @property
+    def values(self) -> dict:
+        """The constants by name."""
+        return dataclasses.asdict(self.params)
 
     def reset(self) -> None:
         """Forget all internal state (integrators, memories, estimates)."""

@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .base import Controller, Parameter
+from .base import Controller, controller_schema
 
 
 class PidController(Controller):
@@ -14,15 +14,10 @@ class PidController(Controller):
     """
 
     name = 'pid'
-    parameters = (
-        Parameter('kp', 20.0, 'proportional gain [N/m or N m/rad]', minimum=0.0),
-        Parameter('ki', 2.0, 'integral gain [N/(m s) or N m/(rad s)]', minimum=0.0),
-        Parameter('kd', 30.0, 'derivative gain [N s/m or N m s/rad]', minimum=0.0),
-    )
+    schema = controller_schema(name)
 
-    def __init__(self, scenario, kp: float, ki: float, kd: float):
-        super().__init__(scenario, kp=kp, ki=ki, kd=kd)
-        self.kp, self.ki, self.kd = kp, ki, kd
+    def __init__(self, scenario, params):
+        super().__init__(scenario, params)
         self.reset()
 
     def reset(self) -> None:
@@ -31,4 +26,5 @@ class PidController(Controller):
     def torque(self, t, q, dq, q_d, dq_d, ddq_d):
         error = q_d - q
         self.error_integral += error * self.period
-        return self.kp * error + self.ki * self.error_integral + self.kd * (dq_d - dq)
+        gains = self.params
+        return gains.kp * error + gains.ki * self.error_integral + gains.kd * (dq_d - dq)

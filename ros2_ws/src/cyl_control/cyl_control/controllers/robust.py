@@ -31,9 +31,9 @@ import numpy as np
 
 from cyl_sim.model import rigid_body_torque, sign
 
-from .base import Controller, Parameter
+from .base import Controller, controller_schema
 
-MODES = ('sign', 'linear', 'saturation')
+MODES = controller_schema('robust')['mode'].choices
 
 
 def robust_bounds(scenario, c: float) -> dict:
@@ -77,48 +77,33 @@ class RobustController(Controller):
 
     name = 'robust'
     array_inputs = False
-    parameters = (
-        Parameter('mode', 'linear', 'switching: sign (Eq. 27), linear u_rs (Eq. 37), saturation (boundary layer)',
-                  choices=MODES),
-        Parameter('c', 15.0, 'sliding surface slope c of S = de + c e [1/s] (Eq. 16)', minimum=0.0),
-        Parameter('k', 1.0, 'robust gain k (Eq. 27); k >= 1 for the stability argument of Eq. 26', minimum=0.0),
-        Parameter('boundary_layer', 0.05, 'boundary layer width Phi of sat(S / Phi), saturation mode', minimum=1e-9),
-        Parameter('rho', None, 'mu1^-1 delta_m, weight of ||ddq_d|| in Eq. 29 [derived]', minimum=0.0),
-        Parameter('alpha', None, 'weight of ||dq_d|| in Eq. 29 [derived]', minimum=0.0),
-        Parameter('beta', None, 'weight of ||dq|| in Eq. 29 [derived]', minimum=0.0),
-        Parameter('d', None, 'weight of ||de|| in Eq. 29 [derived]', minimum=0.0),
-        Parameter('phi', None, 'constant term of Eq. 29 [derived]', minimum=0.0),
-    )
+    schema = controller_schema(name)
 
     @classmethod
     def defaults(cls, scenario, overrides=None) -> dict:
         values = super().defaults(scenario) | (overrides or {})
         return values | robust_bounds(scenario, values['c'])
 
-    def __init__(self, scenario, mode, c, k, boundary_layer, rho, alpha, beta, d, phi):
-        super().__init__(scenario, mode=mode, c=c, k=k, boundary_layer=boundary_layer,
-                         rho=rho, alpha=alpha, beta=beta, d=d, phi=phi)
-        self.mode, self.c, self.k, self.boundary_layer = mode, c, k, boundary_layer
-        self.rho, self.alpha, self.beta, self.d, self.phi = rho, alpha, beta, d, phi
-
     def equivalent_control_bound(self, dq, dq_d, ddq_d, error_rate):
         """||u_eq|| of Eq. 29."""
-        return (self.rho * norm(ddq_d) + self.alpha * norm(dq_d) + self.beta * norm(dq) + self.d * norm(error_rate)
-                + self.phi)
+        p = self.params
+        return (p.rho * norm(ddq_d) + p.alpha * norm(dq_d) + p.beta * norm(dq)
+                + p.d * norm(error_rate) + p.phi)
 
     def switching(self, surface):
         """sign(S), S or sat(S / Phi) of one component of S, by mode."""
-        if self.mode == 'sign':
+        if self.params.mode == 'sign':
             return sign(surface)
-        if self.mode == 'linear':
+        if self.params.mode == 'linear':
             return surface
-        return saturation(surface / self.boundary_layer)
+        return saturation(surface / self.params.boundary_layer)
 
     def torque(self, t, q, dq, q_d, dq_d, ddq_d):
         """Per component: three floats each (``array_inputs`` False), or three arrays in the batch engine."""
         error = [desired - measured for desired, measured in zip(q_d, q)]
         error_rate = [desired - measured for desired, measured in zip(dq_d, dq)]
-        gain = self.k * self.equivalent_control_bound(dq, dq_d, ddq_d, error_rate)
-        u = [gain * self.switching(sliding_surface(e, de, self.c)) for e, de in zip(error, error_rate)]
+        gain = self.params.k * self.equivalent_control_bound(dq, dq_d, ddq_d, error_rate)
+        c = self.params.c
+        u = [gain * self.switching(sliding_surface(e, de, c)) for e, de in zip(error, error_rate)]
         # Eq. 8 with M0 for M: tau = M0 (ddq_d + u) + C0 dq_d + G0
         return rigid_body_torque(self.nominal, q, dq, dq_d, [a + b for a, b in zip(ddq_d, u)])

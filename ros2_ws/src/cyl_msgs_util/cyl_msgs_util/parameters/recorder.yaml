@@ -1,0 +1,30 @@
+# Parameters of the `recorder` node (cyl_msgs_util/recorder_node.py), generate_parameter_library's format.
+recorder:
+  output:
+    type: string
+    description: "bag directory to create (must not exist, or be empty); default: bags/run_<YYYYmmdd_HHMMSS>"
+    read_only: true
+  topics:
+    type: string_array
+    description: "topics to record; default: the workbench's /joint_states, /desired, /joint_commands, /clock"
+    read_only: true
+  compression:
+    type: string
+    default_value: zstd
+    description: "MCAP chunk compression"
+    read_only: true
+    validation:
+      one_of<>: [["zstd", "lz4", "none"]]
+  chunk_size:
+    type: int
+    description: >-
+      uncompressed MCAP chunk size [bytes]; a killed recorder loses the open chunk; default: 1048576
+      (bag_writer's)
+    read_only: true
+    validation:
+      gt_eq<>: [1]
+  custom_data:
+    type: string_array
+    default_value: [""]
+    description: "KEY=VALUE pairs stored in the bag metadata (custom_data)"
+    read_only: true
