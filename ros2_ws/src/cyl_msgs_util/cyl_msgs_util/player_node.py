@@ -22,7 +22,8 @@ from rclpy.parameter import Parameter
 from rclpy.task import Future
 
 from cyl_msgs_util.bag_reader import bag_info, message_class, read_bag
-from cyl_msgs_util.node_support import ConfigurationError, declare_settings, end, run_node, spin_until
+from cyl_msgs_util.node_support import (ConfigurationError, declare_settings, end, run_node,
+                                        spin_until)
 from cyl_msgs_util.parameters import package_schema
 from cyl_msgs_util.recorder_node import topic_qos
 

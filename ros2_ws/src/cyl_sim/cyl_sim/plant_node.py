@@ -41,7 +41,8 @@ class PlantNode(Node):
         self.settings = settings = declare_settings(self, PLANT_PARAMETERS,
                                                     command_timeout=2.0 * period)
         try:
-            limits = SafetyLimits(settings.torque_limit, settings.radial_range, settings.vertical_range)
+            limits = SafetyLimits(settings.torque_limit, settings.radial_range,
+                                  settings.vertical_range)
         except ValueError as error:
             raise ConfigurationError(str(error)) from None
         self.stepper = PlantStepper(self.scenario, limits, settings.mode, settings.command_timeout,
@@ -125,7 +126,8 @@ class PlantNode(Node):
             action = self.settings.safe_action
             self.get_logger().warning(f'no valid command for {self.settings.command_timeout:g} s: '
                                       f'applying {action}')
-            self.diagnostics.report(Diagnostics.WARN, f'watchdog: no valid command, {action} torque',
+            self.diagnostics.report(Diagnostics.WARN,
+                                    f'watchdog: no valid command, {action} torque',
                                     time_ns=self.stepper.watchdog_since_ns,
                                     last_command_ns=self.stepper.gate.last_admitted_stamp)
         else:
