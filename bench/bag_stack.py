@@ -1,22 +1,26 @@
-"""Bag stack: ``cyl_msgs_util.bag_writer.BagWriter`` against rosbags' rosbag2 Writer (MCAP).
+"""
+Bag stack: ``cyl_msgs_util.bag_writer.BagWriter`` against rosbags' rosbag2 Writer (MCAP).
 
 A realistic 10 s, 1 kHz recording: 10 000 /joint_states, 10 000 /joint_commands
 (sensor_msgs/JointState), 10 000 /clock and 10 /desired windows (trajectory_msgs/JointTrajectory)
 of 1 000 points, as exact CDR bytes (rosbags' serialiser; a raw subscription receives the same
-length). For each writer and chunk compression it reports write throughput [messages/s, up to
-the closed bag; median and best of the repeats, and per CPU second of the process, which a busy
-machine disturbs less], bag directory size [bytes], the chunk compression and chunk count in the
-MCAP summary, and what a SIGKILL leaves: a child process writes 25 000 of the 30 010 messages,
-waits and is killed; the file is then read with the mcap library (seeking reader, then a linear
-record scan), with rosbags' AnyReader and with ``cyl_msgs_util.bag_reader.read_bag``. Finally it times decoding every message of the bag with
-rosbags' ``Typestore.deserialize_cdr`` and with ``rclpy.serialization.deserialize_message``.
+length). For each writer and chunk compression it reports write throughput [messages/s, up to the
+closed bag; median and best of the repeats, and per CPU second of the process, which a busy machine
+disturbs less], bag directory size [bytes], the chunk compression and chunk count in the MCAP
+summary, and what a SIGKILL leaves: a child process writes 25 000 of the 30 010 messages, waits and
+is killed; the file is then read with the mcap library (seeking reader, then a linear record scan),
+with rosbags' AnyReader and with ``cyl_msgs_util.bag_reader.read_bag``. Finally it times decoding
+every message of the bag with rosbags' ``Typestore.deserialize_cdr`` and with
+``rclpy.serialization.deserialize_message``.
 
 Usage: ``.venv/bin/python bench/bag_stack.py [--repeats 3]``; prints a JSON document.
 """
+
 from __future__ import annotations
 
 import argparse
 import json
+from pathlib import Path
 import shutil
 import signal
 import statistics
@@ -25,15 +29,15 @@ import sys
 import tempfile
 import time
 import warnings
-from pathlib import Path
 
 import numpy as np
+
 
 RATE_HZ = 1000
 DURATION_S = 10
 WINDOWS = 10
 WINDOW_POINTS = 1000
-KILL_AFTER = 25_000          # messages written before the child is killed
+KILL_AFTER = 25_000  # messages written before the child is killed
 JOINTS = ['joint1', 'joint2', 'joint3']
 TOPIC_TYPES = {
     '/joint_states': 'sensor_msgs/msg/JointState',
@@ -43,13 +47,19 @@ TOPIC_TYPES = {
 }
 # (writer, compression) pairs; rosbags' MCAP storage compresses chunks with zstd only
 # (CompressionMode.STORAGE).
-VARIANTS = [('cyl', 'zstd'), ('cyl', 'lz4'), ('cyl', 'none'),
-            ('rosbags', 'zstd'), ('rosbags', 'none')]
+VARIANTS = [
+    ('cyl', 'zstd'),
+    ('cyl', 'lz4'),
+    ('cyl', 'none'),
+    ('rosbags', 'zstd'),
+    ('rosbags', 'none'),
+]
 
 
 def recording() -> list[tuple[str, int, bytes]]:
     """(topic, log time [ns], CDR bytes) of the 10 s run, in log-time order."""
-    from rosbags.typesys import Stores, get_typestore
+    from rosbags.typesys import get_typestore, Stores
+
     store = get_typestore(Stores.ROS2_JAZZY)
     types = store.types
     time_msg, header_msg = types['builtin_interfaces/msg/Time'], types['std_msgs/msg/Header']
@@ -59,19 +69,30 @@ def recording() -> list[tuple[str, int, bytes]]:
 
     def joint_state(ns, position, velocity, effort):
         return types['sensor_msgs/msg/JointState'](
-            header=header_msg(stamp=stamp(ns), frame_id=''), name=JOINTS, position=position,
-            velocity=velocity, effort=effort)
+            header=header_msg(stamp=stamp(ns), frame_id=''),
+            name=JOINTS,
+            position=position,
+            velocity=velocity,
+            effort=effort,
+        )
 
     def window(ns):
         point = types['trajectory_msgs/msg/JointTrajectoryPoint']
         duration = types['builtin_interfaces/msg/Duration']
         joints = np.arange(3.0)
-        points = [point(positions=np.sin(joints + k * 1e-3), velocities=np.cos(joints + k),
-                        accelerations=np.full(3, -k * 1e-3), effort=np.zeros(0),
-                        time_from_start=duration(sec=k // 1000, nanosec=(k % 1000) * 1_000_000))
-                  for k in range(WINDOW_POINTS)]
+        points = [
+            point(
+                positions=np.sin(joints + k * 1e-3),
+                velocities=np.cos(joints + k),
+                accelerations=np.full(3, -k * 1e-3),
+                effort=np.zeros(0),
+                time_from_start=duration(sec=k // 1000, nanosec=(k % 1000) * 1_000_000),
+            )
+            for k in range(WINDOW_POINTS)
+        ]
         return types['trajectory_msgs/msg/JointTrajectory'](
-            header=header_msg(stamp=stamp(ns), frame_id=''), joint_names=JOINTS, points=points)
+            header=header_msg(stamp=stamp(ns), frame_id=''), joint_names=JOINTS, points=points
+        )
 
     def serialize(topic, message) -> bytes:
         return bytes(store.serialize_cdr(message, TOPIC_TYPES[topic]))
@@ -99,6 +120,7 @@ class CylWriter:
 
     def __init__(self, path: Path, compression: str):
         from cyl_msgs_util.bag_writer import BagWriter
+
         self.writer = BagWriter(path, compression=compression)
         for topic, type_name in TOPIC_TYPES.items():
             self.writer.add_topic(topic, type_name)
@@ -115,20 +137,39 @@ class RosbagsWriter:
 
     def __init__(self, path: Path, compression: str):
         from rosbags.interfaces import (
-            Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
+            Qos,
+            QosDurability,
+            QosHistory,
+            QosLiveliness,
+            QosReliability,
+            QosTime,
+        )
         from rosbags.rosbag2 import CompressionFormat, CompressionMode, StoragePlugin, Writer
-        from rosbags.typesys import Stores, get_typestore
+        from rosbags.typesys import get_typestore, Stores
+
         store = get_typestore(Stores.ROS2_JAZZY)
         infinite = QosTime(sec=9223372036, nsec=854775807)
-        qos = Qos(QosHistory.KEEP_LAST, 10, QosReliability.RELIABLE, QosDurability.VOLATILE,
-                  infinite, infinite, QosLiveliness.AUTOMATIC, infinite, False)
+        qos = Qos(
+            QosHistory.KEEP_LAST,
+            10,
+            QosReliability.RELIABLE,
+            QosDurability.VOLATILE,
+            infinite,
+            infinite,
+            QosLiveliness.AUTOMATIC,
+            infinite,
+            False,
+        )
         self.writer = Writer(path, version=9, storage_plugin=StoragePlugin.MCAP)
         if compression == 'zstd':
             self.writer.set_compression(CompressionMode.STORAGE, CompressionFormat.ZSTD)
         self.writer.open()
-        self.connections = {topic: self.writer.add_connection(topic, type_name, typestore=store,
-                                                              offered_qos_profiles=[qos])
-                            for topic, type_name in TOPIC_TYPES.items()}
+        self.connections = {
+            topic: self.writer.add_connection(
+                topic, type_name, typestore=store, offered_qos_profiles=[qos]
+            )
+            for topic, type_name in TOPIC_TYPES.items()
+        }
 
     def write(self, topic: str, log_time_ns: int, raw: bytes) -> None:
         self.writer.write(self.connections[topic], log_time_ns, raw)
@@ -147,18 +188,24 @@ def directory_size(path: Path) -> int:
 def chunk_summary(bag: Path) -> dict:
     """Chunk count and compressions from the MCAP summary of a closed bag."""
     from mcap.reader import make_reader
+
     (mcap_file,) = bag.glob('*.mcap')
     with open(mcap_file, 'rb') as stream:
         chunks = make_reader(stream).get_summary().chunk_indexes
-    return {'chunks': len(chunks),
-            'chunk_compression': sorted({chunk.compression or 'none' for chunk in chunks}),
-            'mean_uncompressed_chunk_bytes': round(
-                statistics.mean(chunk.uncompressed_size for chunk in chunks))}
+    return {
+        'chunks': len(chunks),
+        'chunk_compression': sorted({chunk.compression or 'none' for chunk in chunks}),
+        'mean_uncompressed_chunk_bytes': round(
+            statistics.mean(chunk.uncompressed_size for chunk in chunks)
+        ),
+    }
 
 
 def write_bag(writer_name: str, compression: str, path: Path, messages) -> tuple[float, float]:
-    """Write ``messages`` into a new bag at ``path``; return (wall, process CPU) time [s] to the
-    closed bag."""
+    """
+    Write ``messages`` into a new bag at ``path``; return (wall, process CPU) time [s] to the
+    closed bag.
+    """
     wall_start, cpu_start = time.perf_counter(), time.process_time()
     writer = WRITERS[writer_name](path, compression)
     for topic, ns, raw in messages:
@@ -178,20 +225,22 @@ def child_main(writer_name: str, compression: str, path: str) -> None:
 
 def read_killed(bag: Path) -> dict:
     """Messages each reader gets from a killed writer's bag, or the error it raised."""
+    from cyl_msgs_util.bag_reader import read_bag
     from mcap.reader import make_reader
     from mcap.records import Message
     from mcap.stream_reader import StreamReader
     from rosbags.highlevel import AnyReader
 
-    from cyl_msgs_util.bag_reader import read_bag
     (mcap_file,) = bag.glob('*.mcap')
-    result = {'file_bytes': mcap_file.stat().st_size,
-              'metadata_yaml': (bag / 'metadata.yaml').exists()}
+    result = {
+        'file_bytes': mcap_file.stat().st_size,
+        'metadata_yaml': (bag / 'metadata.yaml').exists(),
+    }
 
     def attempt(name, count):
         try:
             result[name] = count()
-        except Exception as error:                # the point: which readers fail, and how
+        except Exception as error:  # the point: which readers fail, and how
             result[name] = f'{type(error).__name__}: {error}'[:160]
 
     def seeking():
@@ -204,7 +253,7 @@ def read_killed(bag: Path) -> dict:
             try:
                 for record in StreamReader(stream).records:
                     count += isinstance(record, Message)
-            except Exception:                     # the cut record ends the scan
+            except Exception:  # the cut record ends the scan
                 pass
         return count
 
@@ -216,6 +265,7 @@ def read_killed(bag: Path) -> dict:
         with warnings.catch_warnings():
             warnings.simplefilter('ignore')
             return sum(1 for _ in read_bag(bag))
+
     attempt('mcap_make_reader', seeking)
     attempt('mcap_stream_reader_scan', linear_scan)
     attempt('rosbags_anyreader', any_reader)
@@ -226,7 +276,9 @@ def read_killed(bag: Path) -> dict:
 def kill_mid_write(writer_name: str, compression: str, path: Path) -> dict:
     child = subprocess.Popen(
         [sys.executable, __file__, '--child', writer_name, compression, str(path)],
-        stdout=subprocess.PIPE, text=True)
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     try:
         written = int(child.stdout.readline())
     finally:
@@ -237,10 +289,10 @@ def kill_mid_write(writer_name: str, compression: str, path: Path) -> dict:
 
 def decode_times(bag: Path) -> dict:
     """Seconds to decode every message of ``bag`` (read with read_bag) with each deserialiser."""
-    from rclpy.serialization import deserialize_message
-    from rosbags.typesys import Stores, get_typestore
-
     from cyl_msgs_util.bag_reader import message_class, read_bag
+    from rclpy.serialization import deserialize_message
+    from rosbags.typesys import get_typestore, Stores
+
     messages = list(read_bag(bag))
     store = get_typestore(Stores.ROS2_JAZZY)
     classes = {name: message_class(name) for name in set(TOPIC_TYPES.values())}
@@ -259,8 +311,9 @@ def decode_times(bag: Path) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--repeats', type=int, default=3)
-    parser.add_argument('--child', nargs=3, metavar=('WRITER', 'COMPRESSION', 'PATH'),
-                        help=argparse.SUPPRESS)
+    parser.add_argument(
+        '--child', nargs=3, metavar=('WRITER', 'COMPRESSION', 'PATH'), help=argparse.SUPPRESS
+    )
     args = parser.parse_args()
     if args.child:
         child_main(*args.child)
@@ -275,7 +328,8 @@ def main() -> None:
             for writer_name, compression in VARIANTS:
                 bag = tmp / f'{writer_name}_{compression}_{repeat}'
                 seconds[writer_name, compression].append(
-                    write_bag(writer_name, compression, bag, messages))
+                    write_bag(writer_name, compression, bag, messages)
+                )
                 if repeat < args.repeats - 1:
                     shutil.rmtree(bag)
         for (writer_name, compression), times in seconds.items():
@@ -283,10 +337,12 @@ def main() -> None:
             bag = tmp / f'{key}_{args.repeats - 1}'
             wall, cpu = zip(*times)
             count = len(messages)
-            results[key] = {'messages_per_s_median': round(count / statistics.median(wall)),
-                            'messages_per_s_best': round(count / min(wall)),
-                            'messages_per_cpu_s_median': round(count / statistics.median(cpu)),
-                            'bag_bytes': directory_size(bag)} | chunk_summary(bag)
+            results[key] = {
+                'messages_per_s_median': round(count / statistics.median(wall)),
+                'messages_per_s_best': round(count / min(wall)),
+                'messages_per_cpu_s_median': round(count / statistics.median(cpu)),
+                'bag_bytes': directory_size(bag),
+            } | chunk_summary(bag)
             killed = tmp / f'{key}_killed'
             results[key]['sigkill'] = kill_mid_write(writer_name, compression, killed)
             print(key, json.dumps(results[key]), file=sys.stderr, flush=True)

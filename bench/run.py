@@ -1,27 +1,35 @@
 #!/usr/bin/env python3
-"""``make bench``: the workbench's performance figures -> bench/results.json and bench/results.md.
-
-Every figure is the median over ``--repeats`` runs (default 3); every ratio is formed from figures measured in
-this same invocation, repeats interleaved so that a change of machine load hits both sides alike. Sections:
-
-- offline: the ROS-free engine on one 10 s paper run (robust, linear), its speed-up over a plain scipy
-  ``solve_ivp`` closed loop (RK45, rtol 1e-8, scipy's default atol 1e-6, zero-order hold between ticks), and the
-  accuracy of both against the RK4 engine with 64 sub-steps per tick (its own error estimated against 16 sub-steps);
-- latency: p50 / p99 of every controller's ``compute`` and of ``Plant.step`` over full 10 s paper runs;
-- batch: ``cyl_control.batch`` throughput (instances x ticks per wall second) in one process and in two, and its
-  deviation from the offline engine on a few instances;
-- pingpong: the rclpy ceiling, a two-node sensor_msgs/JointState round trip in one process;
-- graph: the lockstep graph composed in one process without and with the recorder, and as one process per node
-  (``ros2 run``), each on its own ROS_DOMAIN_ID, discovery on localhost;
-- recorder: messages per second into a RecorderNode in-process, bag bytes per simulated second, per compression.
-
-Usage: ``.venv/bin/python bench/run.py [--repeats N] [--quick] [--only SECTION ...]``; progress goes to stderr.
 """
+``make bench``: the workbench's performance figures -> bench/results.json and bench/results.md.
+
+Every figure is the median over ``--repeats`` runs (default 3); every ratio is formed from figures
+measured in this same invocation, repeats interleaved so that a change of machine load hits both
+sides alike. Sections:
+
+- offline: the ROS-free engine on one 10 s paper run (robust, linear), its speed-up over a plain
+  scipy ``solve_ivp`` closed loop (RK45, rtol 1e-8, scipy's default atol 1e-6, zero-order hold
+  between ticks), and the accuracy of both against the RK4 engine with 64 sub-steps per tick (its
+  own error estimated against 16 sub-steps);
+- latency: p50 / p99 of every controller's ``compute`` and of ``Plant.step`` over full 10 s paper
+  runs;
+- batch: ``cyl_control.batch`` throughput (instances x ticks per wall second) in one process and in
+  two, and its deviation from the offline engine on a few instances;
+- pingpong: the rclpy ceiling, a two-node sensor_msgs/JointState round trip in one process;
+- graph: the lockstep graph composed in one process without and with the recorder, and as one
+  process per node (``ros2 run``), each on its own ROS_DOMAIN_ID, discovery on localhost;
+- recorder: messages per second into a RecorderNode in-process, bag bytes per simulated second, per
+  compression.
+
+Usage: ``.venv/bin/python bench/run.py [--repeats N] [--quick] [--only SECTION ...]``; progress
+goes to stderr.
+"""
+
 from __future__ import annotations
 
 import argparse
 import json
 import os
+from pathlib import Path
 import platform
 import random
 import signal
@@ -32,9 +40,9 @@ import sys
 import tempfile
 import time
 import traceback
-from pathlib import Path
 
 import numpy as np
+
 
 BENCH = Path(__file__).resolve().parent
 ROOT = BENCH.parent
@@ -51,21 +59,29 @@ TARGETS = {
 
 #: what each key measures, for results.md
 DESCRIPTIONS = {
-    'graph_rtf_composed_recorder': 'lockstep graph + recorder (zstd), one process: simulated s per wall s',
+    'graph_rtf_composed_recorder': 'lockstep graph + recorder (zstd), one process: simulated s '
+                                   'per wall s',
     'graph_rtf_composed': 'lockstep graph, one process, no recorder: simulated s per wall s',
-    'graph_rtf_multiprocess': 'plant, trajectory, robust_controller as 3 `ros2 run` processes: simulated s per wall s',
-    'pingpong_roundtrips_per_s_single_threaded': 'two-node JointState round trips per s, SingleThreadedExecutor',
+    'graph_rtf_multiprocess': 'plant, trajectory, robust_controller as 3 `ros2 run` processes: '
+                              'simulated s per wall s',
+    'pingpong_roundtrips_per_s_single_threaded': 'two-node JointState round trips per s, '
+                                                 'SingleThreadedExecutor',
     'pingpong_roundtrips_per_s_events': 'two-node JointState round trips per s, EventsExecutor',
-    'graph_steps_fraction_of_pingpong': 'graph_rtf_composed steps/s / pingpong_roundtrips_per_s_events',
+    'graph_steps_fraction_of_pingpong': 'graph_rtf_composed steps/s / '
+                                        'pingpong_roundtrips_per_s_events',
     'offline_rtf': 'offline engine, 10 s paper run, robust linear: simulated s per wall s',
-    'offline_vs_solve_ivp_speedup': 'wall time of the solve_ivp closed loop / wall time of the offline engine',
+    'offline_vs_solve_ivp_speedup': 'wall time of the solve_ivp closed loop / wall time of the '
+                                    'offline engine',
     'offline_max_error': 'max |q - q_ref| of the offline engine (ref: RK4, 64 sub-steps) [rad, m]',
-    'solve_ivp_max_error': 'max |q - q_ref| of the solve_ivp closed loop (ref: RK4, 64 sub-steps) [rad, m]',
-    'batch_plant_steps_per_s': 'batch engine, instances x ticks per wall s (best of 1 and 2 processes)',
+    'solve_ivp_max_error': 'max |q - q_ref| of the solve_ivp closed loop (ref: RK4, 64 '
+                           'sub-steps) [rad, m]',
+    'batch_plant_steps_per_s': 'batch engine, instances x ticks per wall s (best of 1 and 2 '
+                               'processes)',
 }
 
 
-# ----------------------------------------------------------------------------------------------- utilities
+# -----------------------------------------------------------------------------------------------
+# utilities
 
 _T0 = time.monotonic()
 
@@ -91,19 +107,27 @@ class Domains:
 
 def paper_scenario(duration: float | None = None):
     from cyl_sim.scenario import load_scenario
+
     scenario = load_scenario('paper')
-    return scenario if duration is None else load_scenario(scenario.config | {'duration': duration})
+    return (
+        scenario if duration is None else load_scenario(scenario.config | {'duration': duration})
+    )
 
 
 def directory_bytes(path: Path) -> int:
     return sum(f.stat().st_size for f in Path(path).rglob('*') if f.is_file())
 
 
-# ------------------------------------------------------------------------------------------------- offline
+# -------------------------------------------------------------------------------------------------
+# offline
+
 
 class SolveIvpPlant:
-    """The scenario's plant integrated by scipy's solve_ivp (RK45) over each zero-order-hold period, the
-    straightforward way: one solve_ivp call per tick; ``Plant``'s interface, for ``run_offline(plant=...)``."""
+    """
+    The scenario's plant integrated by scipy's solve_ivp (RK45) over each zero-order-hold period,
+    the straightforward way: one solve_ivp call per tick; ``Plant``'s interface, for
+    ``run_offline(plant=...)``.
+    """
 
     def __init__(self, scenario, rtol=1e-8, atol=1e-6):
         self.scenario, self.rtol, self.atol = scenario, rtol, atol
@@ -123,21 +147,25 @@ class SolveIvpPlant:
         return self.state[3:].copy()
 
     def step(self, tau):
+        from cyl_sim.integrator import seconds
         from scipy.integrate import solve_ivp
 
-        from cyl_sim.integrator import seconds
         acceleration = self.scenario.plant.joint_acceleration
 
         def derivative(t, x):
             return np.concatenate((x[3:], acceleration(t, *x, *tau)))
+
         span = (seconds(self.time_ns), seconds(self.time_ns + self.scenario.period_ns))
-        self.state = solve_ivp(derivative, span, self.state, method='RK45', rtol=self.rtol, atol=self.atol).y[:, -1]
+        self.state = solve_ivp(
+            derivative, span, self.state, method='RK45', rtol=self.rtol, atol=self.atol
+        ).y[:, -1]
         self.tick += 1
 
 
 def solve_ivp_closed_loop(scenario, controller, rtol=1e-8, atol=1e-6):
     """The offline engine's tick sequence with the plant integrated by ``SolveIvpPlant``."""
     from cyl_control.engine import run_offline
+
     return run_offline(scenario, controller, plant=SolveIvpPlant(scenario, rtol, atol))
 
 
@@ -145,6 +173,7 @@ def bench_offline(args, results, samples):
     from cyl_control.controllers import make_controller
     from cyl_control.engine import run_offline
     from cyl_sim.scenario import load_scenario
+
     scenario = paper_scenario(args.duration)
     controller = make_controller('robust', scenario, mode='linear')
     rtf, speedup, ivp_rtf = [], [], []
@@ -159,8 +188,10 @@ def bench_offline(args, results, samples):
         rtf.append(scenario.duration / offline_wall)
         ivp_rtf.append(scenario.duration / ivp_wall)
         speedup.append(ivp_wall / offline_wall)
-        say(f'offline {r + 1}/{args.repeats}: engine {offline_wall:.2f} s (rtf {rtf[-1]:.1f}), '
-            f'solve_ivp {ivp_wall:.2f} s (speed-up {speedup[-1]:.1f})')
+        say(
+            f'offline {r + 1}/{args.repeats}: engine {offline_wall:.2f} s (rtf {rtf[-1]:.1f}), '
+            f'solve_ivp {ivp_wall:.2f} s (speed-up {speedup[-1]:.1f})'
+        )
     say('offline: references (RK4 with 16 and 64 sub-steps per tick)')
     references = {}
     for substeps in (16, 64):
@@ -172,7 +203,9 @@ def bench_offline(args, results, samples):
     results['offline_max_error'] = float(np.max(np.abs(record.q - reference.q)))
     results['solve_ivp_max_error'] = float(np.max(np.abs(ivp_record.q - reference.q)))
     results['details']['offline'] = {
-        'scenario': 'paper', 'duration_s': scenario.duration, 'controller': 'robust linear (c 15, k 1)',
+        'scenario': 'paper',
+        'duration_s': scenario.duration,
+        'controller': 'robust linear (c 15, k 1)',
         'solve_ivp': 'RK45, rtol 1e-8, atol 1e-6 (scipy default), one call per control period',
         'solve_ivp_rtf': median(ivp_rtf),
         'reference': 'offline engine with RK4, 64 sub-steps per control period',
@@ -180,15 +213,21 @@ def bench_offline(args, results, samples):
         'offline_vs_solve_ivp_max_difference': float(np.max(np.abs(record.q - ivp_record.q))),
     }
     samples['offline_rtf'], samples['offline_vs_solve_ivp_speedup'] = rtf, speedup
-    results['_offline_record'] = record      # for the graph's equality check; removed before writing
+    results['_offline_record'] = record  # for the graph's equality check; removed before writing
 
 
-# ------------------------------------------------------------------------------------------------- latency
+# -------------------------------------------------------------------------------------------------
+# latency
+
 
 def timed_loop(scenario, controller, time_plant: bool):
-    """The offline engine's loop with ``compute`` (and ``Plant.step``) timed one call at a time [ns]."""
+    """
+    The offline engine's loop with ``compute`` (and
+    ``Plant.step``) timed one call at a time [ns].
+    """
     from cyl_sim.integrator import seconds
     from cyl_sim.safety import CommandGate, SafetyLimits
+
     plant, gate = scenario.make_plant(), CommandGate(SafetyLimits())
     controller.reset()
     count = scenario.num_ticks + 1
@@ -221,32 +260,45 @@ LATENCY_CASES = (
 
 def bench_latency(args, results, samples):
     from cyl_control.controllers import make_controller
+
     scenario = paper_scenario(args.duration)
     runs = {name: [] for name, _, _ in LATENCY_CASES} | {'plant_step': []}
     for r in range(args.repeats):
         for name, controller_name, overrides in LATENCY_CASES:
             controller = make_controller(controller_name, scenario, **overrides)
-            compute_ns, step_ns = timed_loop(scenario, controller, time_plant=name == 'robust_linear')
+            compute_ns, step_ns = timed_loop(
+                scenario, controller, time_plant=name == 'robust_linear'
+            )
             runs[name].append(np.percentile(compute_ns, [50, 99]) / 1e3)
             if step_ns is not None:
                 runs['plant_step'].append(np.percentile(step_ns, [50, 99]) / 1e3)
-        say(f'latency {r + 1}/{args.repeats}: ' + ', '.join(f'{n} {v[-1][0]:.0f}/{v[-1][1]:.0f}'
-                                                          for n, v in runs.items()) + ' us (p50/p99)')
-    results['latency_us'] = {name: {'p50': median(v[0] for v in values), 'p99': median(v[1] for v in values)}
-                             for name, values in runs.items()}
+        say(
+            f'latency {r + 1}/{args.repeats}: '
+            + ', '.join(f'{n} {v[-1][0]:.0f}/{v[-1][1]:.0f}' for n, v in runs.items())
+            + ' us (p50/p99)'
+        )
+    results['latency_us'] = {
+        name: {'p50': median(v[0] for v in values), 'p99': median(v[1] for v in values)}
+        for name, values in runs.items()
+    }
     results['details']['latency'] = {
-        'runs': f'{scenario.duration:g} s paper runs ({scenario.num_ticks + 1} calls each), the offline tick '
-                'sequence; plant_step timed in the robust_linear run; fopid with memory = 10 s'}
+        'runs': f'{scenario.duration:g} s paper runs ({scenario.num_ticks + 1} calls each), the '
+                'offline tick sequence; plant_step timed in the robust_linear run; fopid with '
+                'memory = 10 s'
+    }
     samples['latency_us'] = {name: [v.tolist() for v in values] for name, values in runs.items()}
 
 
-# --------------------------------------------------------------------------------------------------- batch
+# ---------------------------------------------------------------------------------------------------
+# batch
+
 
 def bench_batch(args, results, samples):
     from cyl_control.batch import DEFAULT_CHUNK, Instance, run_batch, sample
     from cyl_control.controllers import make_controller
     from cyl_control.engine import run_offline
     from cyl_sim.scenario import load_scenario
+
     scenario = paper_scenario(args.batch_duration)
     instances = sample(args.batch_size, (0.8, 1.2), seed=0, mode=('linear',))
     throughput = {1: [], 2: []}
@@ -254,15 +306,20 @@ def bench_batch(args, results, samples):
         for workers in (1, 2):
             result = run_batch(scenario, instances, workers=workers)
             throughput[workers].append(result.plant_steps_per_s)
-            say(f'batch {r + 1}/{args.repeats}: {len(instances)} instances x {scenario.num_ticks} ticks, '
-                f'{workers} process(es): {result.wall_time:.2f} s, {throughput[workers][-1]:.3g} steps/s')
+            say(
+                f'batch {r + 1}/{args.repeats}: {len(instances)} instances x '
+                f'{scenario.num_ticks} ticks, {workers} process(es): {result.wall_time:.2f} s, '
+                f'{throughput[workers][-1]:.3g} steps/s'
+            )
     single, double = median(throughput[1]), median(throughput[2])
     results['batch_plant_steps_per_s'] = max(single, double)
     # deviation from the offline engine, a few instances of different masses, gains and modes
-    check = [Instance(1.0, 'robust', {'mode': 'sign', 'k': 1.0, 'c': 10.0}),
-             Instance(1.3, 'robust', {'mode': 'linear', 'k': 2.0, 'c': 15.0}),
-             Instance(0.8, 'robust', {'mode': 'saturation', 'k': 0.5, 'c': 12.0}),
-             Instance(1.1, 'pid', {})]
+    check = [
+        Instance(1.0, 'robust', {'mode': 'sign', 'k': 1.0, 'c': 10.0}),
+        Instance(1.3, 'robust', {'mode': 'linear', 'k': 2.0, 'c': 15.0}),
+        Instance(0.8, 'robust', {'mode': 'saturation', 'k': 0.5, 'c': 12.0}),
+        Instance(1.1, 'pid', {}),
+    ]
     short = paper_scenario(2.0)
     batch = run_batch(short, check, record=True)
     deviation = 0.0
@@ -270,22 +327,39 @@ def bench_batch(args, results, samples):
         own = load_scenario(short.config | instance.scenario_overrides())
         alone = run_offline(own, make_controller(instance.controller, own, **instance.params))
         mine = batch.record.instance(index)
-        deviation = max(deviation, *(float(np.max(np.abs(getattr(mine, n) - getattr(alone, n))))
-                                     for n in ('q', 'dq', 'tau')))
+        deviation = max(
+            deviation,
+            *(
+                float(np.max(np.abs(getattr(mine, n) - getattr(alone, n))))
+                for n in ('q', 'dq', 'tau')
+            ),
+        )
     results['details']['batch'] = {
-        'instances': len(instances), 'ticks': scenario.num_ticks, 'scenario': f'paper, {scenario.duration:g} s',
-        'controller': 'robust linear, mass scales uniform in [0.8, 1.2]', 'chunk': DEFAULT_CHUNK,
-        'steps_per_s_one_process': single, 'steps_per_s_two_processes': double,
+        'instances': len(instances),
+        'ticks': scenario.num_ticks,
+        'scenario': f'paper, {scenario.duration:g} s',
+        'controller': 'robust linear, mass scales uniform in [0.8, 1.2]',
+        'chunk': DEFAULT_CHUNK,
+        'steps_per_s_one_process': single,
+        'steps_per_s_two_processes': double,
         'max_deviation_from_offline_engine': deviation,
-        'deviation_check': '4 instances (sign, linear, saturation, pid; masses 0.8-1.3), 2 s: max |q, dq, tau|',
+        'deviation_check': '4 instances (sign, linear, saturation, pid; masses 0.8-1.3), 2 s: '
+                           'max |q, dq, tau|',
     }
-    samples['batch_plant_steps_per_s'] = {'one_process': throughput[1], 'two_processes': throughput[2]}
+    samples['batch_plant_steps_per_s'] = {
+        'one_process': throughput[1],
+        'two_processes': throughput[2],
+    }
 
 
-# ------------------------------------------------------------------------------------------------ pingpong
+# ------------------------------------------------------------------------------------------------
+# pingpong
+
 
 def pingpong(kind: str, roundtrips: int, domain: int) -> float:
     """Round trips per second of a JointState between two nodes of one process on one executor."""
+    from cyl_msgs_util.conversions import joint_state_msg
+    from cyl_msgs_util import qos
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -293,8 +367,6 @@ def pingpong(kind: str, roundtrips: int, domain: int) -> float:
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
-    from cyl_msgs_util import qos
-    from cyl_msgs_util.conversions import joint_state_msg
     context = Context()
     rclpy.init(context=context, domain_id=domain)
     try:
@@ -307,9 +379,12 @@ def pingpong(kind: str, roundtrips: int, domain: int) -> float:
             count[0] += 1
             if count[0] < roundtrips:
                 to_pong.publish(msg)
+
         pong.create_subscription(JointState, '/bench/ping', to_ping.publish, qos.CONTROL_QOS)
         ping.create_subscription(JointState, '/bench/pong', on_pong, qos.CONTROL_QOS)
-        executor = (SingleThreadedExecutor if kind == 'single_threaded' else EventsExecutor)(context=context)
+        executor = (SingleThreadedExecutor if kind == 'single_threaded' else EventsExecutor)(
+            context=context
+        )
         executor.add_node(ping)
         executor.add_node(pong)
         deadline = time.monotonic() + 20
@@ -337,25 +412,36 @@ def bench_pingpong(args, results, samples, domains):
     for r in range(args.repeats):
         for kind in rates:
             rates[kind].append(pingpong(kind, args.roundtrips, domains.take()))
-        say(f'pingpong {r + 1}/{args.repeats}: single-threaded {rates["single_threaded"][-1]:.0f}/s, '
-            f'events {rates["events"][-1]:.0f}/s')
+        say(
+            f'pingpong {r + 1}/{args.repeats}: single-threaded '
+            f'{rates["single_threaded"][-1]:.0f}/s, events {rates["events"][-1]:.0f}/s'
+        )
     for kind, values in rates.items():
         results[f'pingpong_roundtrips_per_s_{kind}'] = median(values)
         samples[f'pingpong_roundtrips_per_s_{kind}'] = values
-    results['details']['pingpong'] = {'roundtrips_per_run': args.roundtrips, 'qos': 'CONTROL_QOS (reliable, '
-                                      'keep last 100)', 'message': 'sensor_msgs/JointState, 3 joints'}
+    results['details']['pingpong'] = {
+        'roundtrips_per_run': args.roundtrips,
+        'qos': 'CONTROL_QOS (reliable, keep last 100)',
+        'message': 'sensor_msgs/JointState, 3 joints',
+    }
 
 
-# --------------------------------------------------------------------------------------------------- graph
+# ---------------------------------------------------------------------------------------------------
+# graph
+
 
 def graph_run(scenario, domain: int, bag: Path | None = None, compression: str = 'zstd'):
-    """(wall seconds from the plant's first state to its last, the collected record or None) of one composed run
-    through ``Graph.run``, the way the workbench runs it: with the recorder as ``pipeline.run_spec_recorded`` builds
-    the graph (without the collector where ``Graph`` offers that), else with the collector."""
+    """
+    (wall seconds from the plant's first state to its last, the collected record or None) of one
+    composed run through ``Graph.run``, the way the workbench runs it: with the recorder as
+    ``pipeline.run_spec_recorded`` builds the graph (without the collector where ``Graph`` offers
+    that), else with the collector.
+    """
     import inspect
 
     from cyl_control.graph import Graph
     from cyl_control.pipeline import recorder_factory
+
     options = {}
     if bag is not None:
         options['extra_nodes'] = [recorder_factory(bag, compression)]
@@ -368,9 +454,12 @@ def graph_run(scenario, domain: int, bag: Path | None = None, compression: str =
         def timed_start():
             marks['start'] = time.monotonic()
             start()
+
         plant.start = timed_start
         record = graph.run(timeout=600)
-        wall = plant.last_progress - marks['start']     # last_progress: when the plant published its last state
+        wall = (
+            plant.last_progress - marks['start']
+        )  # last_progress: when the plant published its last state
     return wall, record
 
 
@@ -385,85 +474,150 @@ def bench_graph(args, results, samples, domains):
             wall, record = graph_run(scenario, domains.take())
             rtf['composed'].append(scenario.duration / wall)
             offline = results.get('_offline_record')
-            if deviation is None and offline is not None and record is not None and len(offline.q) == len(record.q):
-                deviation = float(max(np.max(np.abs(record.q - offline.q)), np.max(np.abs(record.tau - offline.tau))))
+            if (
+                deviation is None
+                and offline is not None
+                and record is not None
+                and len(offline.q) == len(record.q)
+            ):
+                deviation = float(
+                    max(
+                        np.max(np.abs(record.q - offline.q)),
+                        np.max(np.abs(record.tau - offline.tau)),
+                    )
+                )
             bag = Path(tmp) / f'zstd_{r}'
             wall, _ = graph_run(scenario, domains.take(), bag, 'zstd')
             rtf['composed_recorder'].append(scenario.duration / wall)
             bytes_per_sim_s['zstd'].append(directory_bytes(bag) / scenario.duration)
-            say(f'graph {r + 1}/{args.repeats}: composed rtf {rtf["composed"][-1]:.2f}, with recorder '
-                f'{rtf["composed_recorder"][-1]:.2f}')
+            say(
+                f'graph {r + 1}/{args.repeats}: composed rtf {rtf["composed"][-1]:.2f}, with '
+                f'recorder {rtf["composed_recorder"][-1]:.2f}'
+            )
         for compression in ('lz4', 'none'):
             bag = Path(tmp) / compression
             wall, _ = graph_run(scenario, domains.take(), bag, compression)
             rtf_by_compression[compression].append(scenario.duration / wall)
             bytes_per_sim_s[compression].append(directory_bytes(bag) / scenario.duration)
-            say(f'graph with recorder ({compression}): rtf {scenario.duration / wall:.2f}, '
-                f'{bytes_per_sim_s[compression][-1] / 1e3:.0f} kB per simulated s')
+            say(
+                f'graph with recorder ({compression}): rtf {scenario.duration / wall:.2f}, '
+                f'{bytes_per_sim_s[compression][-1] / 1e3:.0f} kB per simulated s'
+            )
     results['graph_rtf_composed'] = median(rtf['composed'])
     results['graph_rtf_composed_recorder'] = median(rtf['composed_recorder'])
     results['_bytes_per_sim_s'] = {c: median(v) for c, v in bytes_per_sim_s.items()}
     steps = results['graph_rtf_composed'] / scenario.period
     results['details']['graph'] = {
-        'scenario': f'paper, {scenario.duration:g} s, lockstep, {1 / scenario.period:g} Hz, robust linear',
-        'runner': 'cyl_control.graph.Graph.run (EventsExecutor), timed from plant.start() to the plant publishing '
-                  'its last state; with the recorder built as pipeline.run_spec_recorded builds it',
+        'scenario': f'paper, {scenario.duration:g} s, lockstep, {1 / scenario.period:g} Hz, '
+                    'robust linear',
+        'runner': 'cyl_control.graph.Graph.run (EventsExecutor), timed from plant.start() to the '
+                  'plant publishing its last state; with the recorder built as '
+                  'pipeline.run_spec_recorded builds it',
         'composed_steps_per_s': steps,
         'composed_recorder_steps_per_s': results['graph_rtf_composed_recorder'] / scenario.period,
-        'recorder_rtf_lz4': median(rtf_by_compression['lz4']), 'recorder_rtf_none': median(rtf_by_compression['none']),
+        'recorder_rtf_lz4': median(rtf_by_compression['lz4']),
+        'recorder_rtf_none': median(rtf_by_compression['none']),
         'max_deviation_from_offline_engine': deviation,
     }
     if 'pingpong_roundtrips_per_s_events' in results:
-        results['graph_steps_fraction_of_pingpong'] = steps / results['pingpong_roundtrips_per_s_events']
-    samples['graph_rtf_composed'], samples['graph_rtf_composed_recorder'] = rtf['composed'], rtf['composed_recorder']
+        results['graph_steps_fraction_of_pingpong'] = (
+            steps / results['pingpong_roundtrips_per_s_events']
+        )
+    samples['graph_rtf_composed'], samples['graph_rtf_composed_recorder'] = (
+        rtf['composed'],
+        rtf['composed_recorder'],
+    )
     samples['bytes_per_sim_s'] = bytes_per_sim_s
 
 
-# ------------------------------------------------------------------------------------------- multiprocess
+# -------------------------------------------------------------------------------------------
+# multiprocess
+
 
 def _stamp_ns(serialized: bytes) -> int:
-    """header.stamp of a CDR-serialised JointState (4-byte encapsulation header, then int32 sec, uint32 nsec)."""
+    """
+    header.stamp of a CDR-serialised JointState (4-byte
+    encapsulation header, then int32 sec, uint32 nsec).
+    """
     sec, nanosec = struct.unpack_from('<iI', serialized, 4)
     return sec * 1_000_000_000 + nanosec
 
 
 def multiprocess_run(scenario, domain: int, tmp: Path, timeout: float = 300.0) -> dict:
-    """One lockstep run as three ``ros2 run`` processes; an observer here takes the receive time of each state."""
+    """
+    One lockstep run as three ``ros2 run`` processes; an
+    observer here takes the receive time of each state.
+    """
+    from cyl_msgs_util import qos
     import rclpy
     from rclpy.context import Context
     from rclpy.experimental.events_executor import EventsExecutor
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
 
-    from cyl_msgs_util import qos
     params = tmp / f'params_{domain}.yaml'
-    params.write_text(f'/**:\n  ros__parameters:\n    scenario: paper\n    duration: {scenario.duration}\n')
-    env = os.environ | {'ROS_DOMAIN_ID': str(domain), 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-                        'PYTHONUNBUFFERED': '1'}
+    params.write_text(
+        f'/**:\n  ros__parameters:\n    scenario: paper\n    duration: {scenario.duration}\n'
+    )
+    env = os.environ | {
+        'ROS_DOMAIN_ID': str(domain),
+        'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+        'PYTHONUNBUFFERED': '1',
+    }
     ros2 = str(VENV_BIN / 'ros2')
     commands = {
-        'robust_controller': [ros2, 'run', 'cyl_control', 'robust_controller', '--ros-args', '--params-file',
-                              str(params), '-p', 'robust.mode:=linear'],
-        'trajectory': [ros2, 'run', 'cyl_sim', 'trajectory', '--ros-args', '--params-file', str(params)],
-        'plant': [ros2, 'run', 'cyl_sim', 'plant', '--ros-args', '--params-file', str(params),
-                  '-p', 'wait_for_subscribers:=1'],
+        'robust_controller': [
+            ros2,
+            'run',
+            'cyl_control',
+            'robust_controller',
+            '--ros-args',
+            '--params-file',
+            str(params),
+            '-p',
+            'robust.mode:=linear',
+        ],
+        'trajectory': [
+            ros2,
+            'run',
+            'cyl_sim',
+            'trajectory',
+            '--ros-args',
+            '--params-file',
+            str(params),
+        ],
+        'plant': [
+            ros2,
+            'run',
+            'cyl_sim',
+            'plant',
+            '--ros-args',
+            '--params-file',
+            str(params),
+            '-p',
+            'wait_for_subscribers:=1',
+        ],
     }
     context = Context()
     rclpy.init(context=context, domain_id=domain)
     processes, logs = {}, {}
-    received = {}                                   # stamp -> first receive time [perf_counter s]
+    received = {}  # stamp -> first receive time [perf_counter s]
     try:
         observer = Node('bench_observer', context=context)
 
         def on_state(serialized):
             received.setdefault(_stamp_ns(serialized), time.perf_counter())
-        observer.create_subscription(JointState, qos.JOINT_STATES, on_state, qos.CONTROL_QOS, raw=True)
+
+        observer.create_subscription(
+            JointState, qos.JOINT_STATES, on_state, qos.CONTROL_QOS, raw=True
+        )
         executor = EventsExecutor(context=context)
         executor.add_node(observer)
         for name, command in commands.items():
             logs[name] = open(tmp / f'{name}_{domain}.log', 'w+')
-            processes[name] = subprocess.Popen(command, env=env, stdout=logs[name], stderr=subprocess.STDOUT,
-                                               cwd=tmp)
+            processes[name] = subprocess.Popen(
+                command, env=env, stdout=logs[name], stderr=subprocess.STDOUT, cwd=tmp
+            )
         deadline = time.monotonic() + timeout
         last = scenario.num_ticks * scenario.period_ns
         while processes['plant'].poll() is None or last not in received:
@@ -491,10 +645,14 @@ def multiprocess_run(scenario, domain: int, tmp: Path, timeout: float = 300.0) -
     for log in logs.values():
         log.close()
     if processes['plant'].returncode != 0 or 'run complete' not in plant_log:
-        raise RuntimeError(f'plant process failed (status {processes["plant"].returncode}):\n{plant_log[-2000:]}')
+        raise RuntimeError(
+            f'plant process failed (status {processes["plant"].returncode}):\n{plant_log[-2000:]}'
+        )
     first, last_stamp = scenario.period_ns, scenario.num_ticks * scenario.period_ns
     if first not in received or last_stamp not in received:
-        raise RuntimeError(f'observer missed the first or last state ({len(received)} states seen)')
+        raise RuntimeError(
+            f'observer missed the first or last state ({len(received)} states seen)'
+        )
     wall = received[last_stamp] - received[first]
     return {'rtf': (last_stamp - first) / 1e9 / wall, 'states_observed': len(received)}
 
@@ -507,24 +665,37 @@ def bench_multiprocess(args, results, samples, domains):
             run = multiprocess_run(scenario, domains.take(), Path(tmp))
             rtf.append(run['rtf'])
             observed.append(run['states_observed'])
-            say(f'multiprocess {r + 1}/{args.repeats}: rtf {rtf[-1]:.2f} ({observed[-1]} states observed)')
+            say(
+                f'multiprocess {r + 1}/{args.repeats}: rtf {rtf[-1]:.2f} ({observed[-1]} states '
+                'observed)'
+            )
     results['graph_rtf_multiprocess'] = median(rtf)
     results['details']['multiprocess'] = {
-        'processes': 'ros2 run cyl_sim plant (-p wait_for_subscribers:=1), cyl_sim trajectory, cyl_control '
-                     'robust_controller (robust.mode linear); --params-file with scenario paper and the duration',
-        'timing': 'observer node in the bench process (raw subscription to /joint_states): receive time of the '
-                  'state at t = 1 tick to that of the last state',
+        'processes': 'ros2 run cyl_sim plant (-p wait_for_subscribers:=1), cyl_sim trajectory, '
+                     'cyl_control robust_controller (robust.mode linear); --params-file with '
+                     'scenario paper and the duration',
+        'timing': 'observer node in the bench process (raw subscription to /joint_states): '
+                  'receive time of the state at t = 1 tick to that of the last state',
         'states_observed': observed,
     }
     samples['graph_rtf_multiprocess'] = rtf
 
 
-# ------------------------------------------------------------------------------------------------ recorder
+# ------------------------------------------------------------------------------------------------
+# recorder
 
-def recorder_throughput(serialized: list, compression: str, domain: int, bag: Path, burst: int = 500) -> float:
-    """Messages per second: JointState messages (pre-serialised) published in bursts of ``burst`` to a
-    RecorderNode in the same process, each burst drained before the next; the bag is finalised inside the timing.
-    Raises if a message was lost."""
+
+def recorder_throughput(
+    serialized: list, compression: str, domain: int, bag: Path, burst: int = 500
+) -> float:
+    """
+    Messages per second: JointState messages (pre-serialised) published in bursts of ``burst`` to a
+    RecorderNode in the same process, each burst drained before the next; the bag is finalised
+    inside the timing. Raises if a message was lost.
+    """
+    from cyl_msgs_util.bag_reader import read_bag
+    from cyl_msgs_util import qos
+    from cyl_msgs_util.recorder_node import RecorderNode
     import rclpy
     from rclpy.context import Context
     from rclpy.experimental.events_executor import EventsExecutor
@@ -532,15 +703,17 @@ def recorder_throughput(serialized: list, compression: str, domain: int, bag: Pa
     from rclpy.parameter import Parameter
     from sensor_msgs.msg import JointState
 
-    from cyl_msgs_util import qos
-    from cyl_msgs_util.bag_reader import read_bag
-    from cyl_msgs_util.recorder_node import RecorderNode
     context = Context()
     rclpy.init(context=context, domain_id=domain)
     try:
-        recorder = RecorderNode(context=context, parameter_overrides=[
-            Parameter('output', value=str(bag)), Parameter('compression', value=compression),
-            Parameter('topics', value=[qos.JOINT_STATES])])
+        recorder = RecorderNode(
+            context=context,
+            parameter_overrides=[
+                Parameter('output', value=str(bag)),
+                Parameter('compression', value=compression),
+                Parameter('topics', value=[qos.JOINT_STATES]),
+            ],
+        )
         source = Node('bench_source', context=context)
         publisher = source.create_publisher(JointState, qos.JOINT_STATES, qos.CONTROL_QOS)
         executor = EventsExecutor(context=context)
@@ -562,7 +735,9 @@ def recorder_throughput(serialized: list, compression: str, domain: int, bag: Pa
             while counts[qos.JOINT_STATES] < sent:
                 executor.spin_once(timeout_sec=0.1)
                 if time.monotonic() > stall:
-                    raise RuntimeError(f'recorder lost messages: {counts[qos.JOINT_STATES]} of {sent} received')
+                    raise RuntimeError(
+                        f'recorder lost messages: {counts[qos.JOINT_STATES]} of {sent} received'
+                    )
         recorder.close()
         rate = len(serialized) / (time.perf_counter() - started)
         executor.shutdown()
@@ -577,47 +752,75 @@ def recorder_throughput(serialized: list, compression: str, domain: int, bag: Pa
 
 
 def bench_recorder(args, results, samples, domains):
-    from rclpy.serialization import serialize_message
-
     from cyl_control.controllers import make_controller
     from cyl_control.engine import run_offline
     from cyl_msgs_util.conversions import joint_state_msg
+    from rclpy.serialization import serialize_message
+
     scenario = paper_scenario()
     record = run_offline(scenario, make_controller('robust', scenario, mode='linear'))
-    # the states of a paper run, as the plant publishes them (effort = torque applied over the last period)
-    serialized = [serialize_message(joint_state_msg(k * scenario.period_ns, record.q[k], record.dq[k],
-                                                    record.tau[k - 1] if k else np.zeros(3)))
-                  for k in range(min(args.recorder_messages, len(record.q)))]
+    # the states of a paper run, as the plant publishes them (effort = torque applied over the last
+    # period)
+    serialized = [
+        serialize_message(
+            joint_state_msg(
+                k * scenario.period_ns,
+                record.q[k],
+                record.dq[k],
+                record.tau[k - 1] if k else np.zeros(3),
+            )
+        )
+        for k in range(min(args.recorder_messages, len(record.q)))
+    ]
     rates = {c: [] for c in ('zstd', 'lz4', 'none')}
     with tempfile.TemporaryDirectory(prefix='cyl-bench-rec-') as tmp:
         for r in range(args.repeats):
             for compression in rates:
                 bag = Path(tmp) / f'{compression}_{r}'
-                rates[compression].append(recorder_throughput(serialized, compression, domains.take(), bag))
-            say(f'recorder {r + 1}/{args.repeats}: ' + ', '.join(f'{c} {v[-1]:.0f}/s' for c, v in rates.items()))
+                rates[compression].append(
+                    recorder_throughput(serialized, compression, domains.take(), bag)
+                )
+            say(
+                f'recorder {r + 1}/{args.repeats}: '
+                + ', '.join(f'{c} {v[-1]:.0f}/s' for c, v in rates.items())
+            )
     bytes_per_sim_s = results.pop('_bytes_per_sim_s', {})
-    results['recorder'] = {c: {'messages_per_s': median(v), 'bytes_per_sim_s': bytes_per_sim_s.get(c)}
-                           for c, v in rates.items()}
+    results['recorder'] = {
+        c: {'messages_per_s': median(v), 'bytes_per_sim_s': bytes_per_sim_s.get(c)}
+        for c, v in rates.items()
+    }
     results['details']['recorder'] = {
-        'messages_per_s': f'{len(serialized)} /joint_states messages of a paper run, pre-serialised, published '
-                          'in bursts of 500 to a RecorderNode in the same process (CONTROL_QOS, reliable), each '
-                          'burst received before the next; zero loss checked by the counts and the bag; timed '
-                          'up to the finalised bag',
-        'bytes_per_sim_s': 'bag directory size / simulated s of the composed-graph runs with the recorder '
-                           '(/joint_states, /joint_commands, /desired, /clock)',
+        'messages_per_s': f'{len(serialized)} /joint_states messages of a paper run, '
+                          'pre-serialised, published in bursts of 500 to a RecorderNode in the '
+                          'same process (CONTROL_QOS, reliable), each burst received before the '
+                          'next; zero loss checked by the counts and the bag; timed up to the '
+                          'finalised bag',
+        'bytes_per_sim_s': 'bag directory size / simulated s of the composed-graph runs with the '
+                           'recorder (/joint_states, /joint_commands, /desired, /clock)',
     }
     samples['recorder_messages_per_s'] = rates
 
 
-# ------------------------------------------------------------------------------------------------- reports
+# -------------------------------------------------------------------------------------------------
+# reports
+
 
 def flat_rows(results: dict) -> list:
     """(key, value) for every figure, nested ones as dotted keys."""
     rows = []
-    order = ['graph_rtf_composed_recorder', 'graph_rtf_composed', 'graph_rtf_multiprocess',
-             'pingpong_roundtrips_per_s_single_threaded', 'pingpong_roundtrips_per_s_events',
-             'graph_steps_fraction_of_pingpong', 'offline_rtf', 'offline_vs_solve_ivp_speedup', 'offline_max_error',
-             'solve_ivp_max_error', 'batch_plant_steps_per_s']
+    order = [
+        'graph_rtf_composed_recorder',
+        'graph_rtf_composed',
+        'graph_rtf_multiprocess',
+        'pingpong_roundtrips_per_s_single_threaded',
+        'pingpong_roundtrips_per_s_events',
+        'graph_steps_fraction_of_pingpong',
+        'offline_rtf',
+        'offline_vs_solve_ivp_speedup',
+        'offline_max_error',
+        'solve_ivp_max_error',
+        'batch_plant_steps_per_s',
+    ]
     for key in order:
         if key in results:
             rows.append((key, results[key]))
@@ -642,16 +845,24 @@ def format_value(value) -> str:
 
 def write_markdown(results: dict, path: Path) -> None:
     meta = results['meta']
-    lines = ['# Benchmark results', '',
-             f"Generated by `bench/run.py` on {meta['date']} ({meta['cpu']}, {meta['cores']} cores, Python "
-             f"{meta['python']}, numpy {meta['numpy']}, commit {meta['commit']}); {meta['repeats']} repeats, "
-             f"each figure the median, every ratio from figures of this run; total {meta['elapsed_s']:.0f} s.", '',
-             '| key | value | target | met |', '| --- | ---: | ---: | :---: |']
+    lines = [
+        '# Benchmark results',
+        '',
+        f'Generated by `bench/run.py` on {meta["date"]} ({meta["cpu"]}, {meta["cores"]} cores, '
+        f'Python {meta["python"]}, numpy {meta["numpy"]}, commit {meta["commit"]}); '
+        f'{meta["repeats"]} repeats, each figure the median, every ratio from figures of this '
+        f'run; total {meta["elapsed_s"]:.0f} s.',
+        '',
+        '| key | value | target | met |',
+        '| --- | ---: | ---: | :---: |',
+    ]
     for key, value in flat_rows(results):
         target = TARGETS.get(key)
         met = '-' if target is None or value is None else ('met' if value >= target else 'not met')
-        lines.append(f"| `{key}` | {format_value(value)} | {'-' if target is None else '>= ' + format_value(target)}"
-                     f' | {met} |')
+        lines.append(
+            f'| `{key}` | {format_value(value)} | '
+            f'{"-" if target is None else ">= " + format_value(target)} | {met} |'
+        )
     for key, target in TARGETS.items():
         if results.get(key) is None:
             lines.append(f'| `{key}` | not measured | >= {format_value(target)} | not met |')
@@ -660,11 +871,22 @@ def write_markdown(results: dict, path: Path) -> None:
         lines += [f'- {section}: `{error}`' for section, error in results['errors'].items()]
     lines += ['', '## What each key measures', '']
     lines += [f'- `{key}`: {text}' for key, text in DESCRIPTIONS.items() if key in results]
-    lines += ['- `latency_us.<name>.{p50,p99}`: percentiles of one call of `compute` (or `Plant.step`) over the '
-              'calls of 10 s paper runs [us]',
-              '- `recorder.<compression>.messages_per_s`: JointState messages per s recorded in-process with zero '
-              'loss; `bytes_per_sim_s`: bag bytes per simulated second of a paper run through the graph', '']
-    lines += ['## Details', '', '```json', json.dumps(results.get('details', {}), indent=1), '```', '']
+    lines += [
+        '- `latency_us.<name>.{p50,p99}`: percentiles of one call of `compute` (or `Plant.step`) '
+        'over the calls of 10 s paper runs [us]',
+        '- `recorder.<compression>.messages_per_s`: JointState messages per s recorded '
+        'in-process with zero loss; `bytes_per_sim_s`: bag bytes per simulated second of a paper '
+        'run through the graph',
+        '',
+    ]
+    lines += [
+        '## Details',
+        '',
+        '```json',
+        json.dumps(results.get('details', {}), indent=1),
+        '```',
+        '',
+    ]
     notes = BENCH / 'notes.md'
     if notes.exists():
         lines += [notes.read_text().rstrip(), '']
@@ -674,11 +896,18 @@ def write_markdown(results: dict, path: Path) -> None:
 def git_commit() -> str:
     """The short commit, with ' + uncommitted changes' when tracked files differ from it."""
     try:
+
         def git(*command):
-            return subprocess.run(['git', *command], cwd=ROOT, capture_output=True, text=True,
-                                  timeout=10).stdout.strip()
+            return subprocess.run(
+                ['git', *command], cwd=ROOT, capture_output=True, text=True, timeout=10
+            ).stdout.strip()
+
         commit = git('rev-parse', '--short', 'HEAD') or 'unknown'
-        return commit + (' + uncommitted changes' if git('status', '--porcelain', '--untracked-files=no') else '')
+        return commit + (
+            ' + uncommitted changes'
+            if git('status', '--porcelain', '--untracked-files=no')
+            else ''
+        )
     except (OSError, subprocess.SubprocessError):
         return 'unknown'
 
@@ -696,9 +925,13 @@ def cpu_name() -> str:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
     parser.add_argument('--repeats', type=int, default=3, help='runs per figure (default: 3)')
-    parser.add_argument('--quick', action='store_true', help='short runs, one repeat: a smoke test, not figures')
+    parser.add_argument(
+        '--quick', action='store_true', help='short runs, one repeat: a smoke test, not figures'
+    )
     parser.add_argument('--only', nargs='+', choices=SECTIONS, help='run these sections only')
-    parser.add_argument('--out', type=Path, default=BENCH, help='directory of results.json and results.md')
+    parser.add_argument(
+        '--out', type=Path, default=BENCH, help='directory of results.json and results.md'
+    )
     args = parser.parse_args(argv)
     if args.repeats < 1:
         parser.error('--repeats must be at least 1')
@@ -714,7 +947,10 @@ def main(argv=None) -> int:
     domains = Domains()
     results = {'meta': {}, 'details': {}}
     samples = {}
-    say(f"bench: sections {', '.join(sections)}; {args.repeats} repeats" + (' (quick)' if args.quick else ''))
+    say(
+        f'bench: sections {", ".join(sections)}; {args.repeats} repeats'
+        + (' (quick)' if args.quick else '')
+    )
     runners = {
         'offline': lambda: bench_offline(args, results, samples),
         'latency': lambda: bench_latency(args, results, samples),
@@ -731,7 +967,7 @@ def main(argv=None) -> int:
         say(f'--- {section}')
         try:
             runners[section]()
-        except Exception as error:          # noqa: BLE001 - one failing section must not lose the others
+        except Exception as error:  # noqa: BLE001 - one failing section must not lose the others
             errors[section] = f'{type(error).__name__}: {error}'
             say(f'{section} FAILED: {errors[section]}\n{traceback.format_exc()}')
     if errors:
@@ -739,24 +975,46 @@ def main(argv=None) -> int:
     results.pop('_offline_record', None)
     results.pop('_bytes_per_sim_s', None)
     import numpy
-    results['meta'] = {'date': time.strftime('%Y-%m-%d %H:%M:%S %Z'), 'cpu': cpu_name(), 'cores': os.cpu_count(),
-                       'python': platform.python_version(), 'numpy': numpy.__version__, 'commit': git_commit(),
-                       'repeats': args.repeats, 'quick': args.quick, 'sections': list(sections),
-                       'elapsed_s': time.monotonic() - _T0, 'load_average': os.getloadavg()}
+
+    results['meta'] = {
+        'date': time.strftime('%Y-%m-%d %H:%M:%S %Z'),
+        'cpu': cpu_name(),
+        'cores': os.cpu_count(),
+        'python': platform.python_version(),
+        'numpy': numpy.__version__,
+        'commit': git_commit(),
+        'repeats': args.repeats,
+        'quick': args.quick,
+        'sections': list(sections),
+        'elapsed_s': time.monotonic() - _T0,
+        'load_average': os.getloadavg(),
+    }
     results['samples'] = samples
-    results['targets'] = {key: {'target': f'>= {value:g}', 'met': results[key] >= value}
-                          for key, value in TARGETS.items() if results.get(key) is not None}
+    results['targets'] = {
+        key: {'target': f'>= {value:g}', 'met': results[key] >= value}
+        for key, value in TARGETS.items()
+        if results.get(key) is not None
+    }
     args.out.mkdir(parents=True, exist_ok=True)
-    ordered = {'meta': results.pop('meta')} | {k: v for k, v in results.items() if k not in ('details', 'samples')} \
+    ordered = (
+        {'meta': results.pop('meta')}
+        | {k: v for k, v in results.items() if k not in ('details', 'samples')}
         | {'details': results['details'], 'samples': results['samples']}
+    )
     (args.out / 'results.json').write_text(json.dumps(ordered, indent=1) + '\n')
     write_markdown(ordered, args.out / 'results.md')
     say(f'wrote {args.out / "results.json"} and {args.out / "results.md"}')
     for key, value in flat_rows(ordered):
         target = TARGETS.get(key)
-        print(f'{key:<48} {format_value(value):>12}' + ('' if target is None else
-                                                         f"   target >= {format_value(target)}: "
-                                                         f"{'met' if value >= target else 'not met'}"))
+        print(
+            f'{key:<48} {format_value(value):>12}'
+            + (
+                ''
+                if target is None
+                else f'   target >= {format_value(target)}: '
+                f'{"met" if value >= target else "not met"}'
+            )
+        )
     for section, error in errors.items():
         print(f'section {section} failed: {error}')
     return 1 if errors else 0

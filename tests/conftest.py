@@ -1,26 +1,36 @@
-"""Shared fixtures: scenarios, an excited disturbance-free scenario, DDS domains, node executables;
-exact CDR bytes of rclpy messages and field comparisons against rosbags' decoded ones."""
+"""
+Shared fixtures: scenarios, an excited disturbance-free scenario, DDS domains, node executables;
+exact CDR bytes of rclpy messages and field comparisons against rosbags' decoded ones.
+"""
+
 import array
 import itertools
 import os
+from pathlib import Path
 import random
 import signal
 import subprocess
 import sys
-from pathlib import Path
-
-import numpy as np
-import pytest
 
 from cyl_msgs_util.bag_reader import jazzy_typestore
 from cyl_sim.scenario import load_scenario
+import numpy as np
+import pytest
 
-DISTURBANCES_OFF = {'viscous': {'enabled': False}, 'static': {'enabled': False}, 'external': {'enabled': False}}
+
+DISTURBANCES_OFF = {
+    'viscous': {'enabled': False},
+    'static': {'enabled': False},
+    'external': {'enabled': False},
+}
 EXCITING_TRAJECTORY = {
-    'type': 'sum_of_sines', 'offset': [0.0, 0.4, 0.3],
-    'terms': [{'amplitude': [0.5, 0.1, 0.1], 'frequency': 1.0},
-              {'amplitude': [0.3, 0.05, 0.08], 'frequency': 2.7, 'phase': 0.5},
-              {'amplitude': [0.2, 0.05, 0.05], 'frequency': 5.3}],
+    'type': 'sum_of_sines',
+    'offset': [0.0, 0.4, 0.3],
+    'terms': [
+        {'amplitude': [0.5, 0.1, 0.1], 'frequency': 1.0},
+        {'amplitude': [0.3, 0.05, 0.08], 'frequency': 2.7, 'phase': 0.5},
+        {'amplitude': [0.2, 0.05, 0.05], 'frequency': 5.3},
+    ],
 }
 
 
@@ -37,20 +47,31 @@ def nominal():
 @pytest.fixture(scope='session')
 def excited():
     """Masses 1.2 x nominal, no friction or T_d, a three-frequency reference, starting on it."""
-    scenario = load_scenario({'name': 'excited', 'true_mass_scale': 1.2, 'disturbances': DISTURBANCES_OFF,
-                              'trajectory': EXCITING_TRAJECTORY, 'duration': 20.0})
+    scenario = load_scenario(
+        {
+            'name': 'excited',
+            'true_mass_scale': 1.2,
+            'disturbances': DISTURBANCES_OFF,
+            'trajectory': EXCITING_TRAJECTORY,
+            'duration': 20.0,
+        }
+    )
     q, dq, _ = scenario.trajectory.sample(0.0)
     return load_scenario(scenario.config | {'initial': {'q': q.tolist(), 'dq': dq.tolist()}})
 
 
-# Domains 1-101 keep Fast DDS's ports (7400 + 250 d + ...) below Linux's ephemeral range; each test of a
-# session takes the next one, from a random start, so no two tests of a run (or a killed one's leftovers) meet.
+# Domains 1-101 keep Fast DDS's ports (7400 + 250 d + ...) below Linux's ephemeral range; each test
+# of a session takes the next one, from a random start, so no two tests of a run (or a killed one's
+# leftovers) meet.
 DOMAINS = itertools.count(random.Random().randrange(101))
 
 
 @pytest.fixture
 def ros_domain(monkeypatch):
-    """A DDS domain of this test's own (also exported for subprocesses), discovery kept on localhost."""
+    """
+    A DDS domain of this test's own (also exported for
+    subprocesses), discovery kept on localhost.
+    """
     domain = 1 + next(DOMAINS) % 101
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -66,14 +87,20 @@ VENV_BIN = Path(sys.executable).parent
 
 
 class NodeProcess:
-    """A node executable started through ``ros2 run``; its output goes to a file (a pipe nobody reads can fill
-    and stall the node), read back by :meth:`output` for failure messages."""
+    """
+    A node executable started through ``ros2 run``; its output goes to a file (a pipe nobody reads
+    can fill and stall the node), read back by :meth:`output` for failure messages.
+    """
 
     def __init__(self, log_dir: Path, package: str, executable: str, *arguments: str):
         self.log = Path(log_dir) / f'{executable}-{os.urandom(3).hex()}.log'
         with open(self.log, 'w') as stream:
-            self.process = subprocess.Popen([str(VENV_BIN / 'ros2'), 'run', package, executable, *arguments],
-                                            stdout=stream, stderr=subprocess.STDOUT, text=True)
+            self.process = subprocess.Popen(
+                [str(VENV_BIN / 'ros2'), 'run', package, executable, *arguments],
+                stdout=stream,
+                stderr=subprocess.STDOUT,
+                text=True,
+            )
 
     def output(self) -> str:
         return f'--- {self.log.name}\n{self.log.read_text()}'
@@ -95,8 +122,10 @@ def type_name_of(message) -> str:
 
 
 def as_rosbags(message):
-    """rclpy message ``message`` as the equal object of rosbags' Jazzy type store (nested messages
-    converted, numeric sequences as numpy arrays)."""
+    """
+    The rclpy message ``message`` as the equal object of rosbags' Jazzy type store (nested messages
+    converted, numeric sequences as numpy arrays).
+    """
     fields = {}
     for field, field_type in message.get_fields_and_field_types().items():
         value = getattr(message, field)
@@ -111,7 +140,8 @@ def as_rosbags(message):
 
 
 def wire_cdr(message) -> bytes:
-    """The CDR payload of rclpy message ``message``, of the exact length a raw subscription
+    """
+    The CDR payload of rclpy message ``message``, of the exact length a raw subscription
     receives (and the recorder stores); alignment bytes are zero.
 
     ``rclpy.serialization.serialize_message`` is no substitute: rmw_fastrtps returns its size
@@ -122,8 +152,10 @@ def wire_cdr(message) -> bytes:
 
 
 def assert_same_fields(expected, actual, where='msg'):
-    """Every field of rclpy message ``expected`` equals the same-named attribute of ``actual`` (a
-    rosbags or rclpy message), recursively."""
+    """
+    Every field of rclpy message ``expected`` equals the same-named attribute of ``actual`` (a
+    rosbags or rclpy message), recursively.
+    """
     for field in expected.get_fields_and_field_types():
         want, got, path = getattr(expected, field), getattr(actual, field), f'{where}.{field}'
         if hasattr(want, 'get_fields_and_field_types'):

@@ -1,13 +1,14 @@
-"""Bag analysis and the report: a recorded run reads back to the offline engine's record; figures and report.md."""
+"""
+Bag analysis and the report: a recorded run reads back to the
+offline engine's record; figures and report.md.
+"""
+
 import copy
 import dataclasses
 import re
 import subprocess
 import sys
 import warnings
-
-import numpy as np
-import pytest
 
 from conftest import wire_cdr
 from cyl_control import analysis, report
@@ -16,17 +17,28 @@ from cyl_control.experiments import PAPER_SERIES, run_spec_offline
 from cyl_control.report import paper_figures, run_figures, write_report
 from cyl_msgs_util import qos
 from cyl_msgs_util.bag_reader import TruncatedBagWarning
-from cyl_msgs_util.bag_writer import DEFAULT_CHUNK_SIZE, BagWriter, OfferedQos
+from cyl_msgs_util.bag_writer import BagWriter, DEFAULT_CHUNK_SIZE, OfferedQos
 from cyl_msgs_util.conversions import desired_window_msg, joint_state_msg
+import numpy as np
+import pytest
+
 
 SHORT = {'duration': 1.0}
-WINDOW = 200   # points per /desired message, as the trajectory node
+WINDOW = 200  # points per /desired message, as the trajectory node
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
-PAPER_FIGURE_FILES = {'fig01_tracking_sign.png', 'fig02_torque_sign.png', 'fig03_tracking_linear.png',
-                      'fig04_torque_linear.png', 'fig05_tracking_nominal_k.png', 'fig06_error_norm_nominal_k.png',
-                      'fig07_tracking_uncertain_k.png', 'fig08_error_norm_uncertain_k.png',
-                      'fig09_tracking_comparison.png', 'fig10_error_norm_comparison.png'}
-PERMUTATION = [2, 0, 1]   # message field i holds joint PERMUTATION[i]
+PAPER_FIGURE_FILES = {
+    'fig01_tracking_sign.png',
+    'fig02_torque_sign.png',
+    'fig03_tracking_linear.png',
+    'fig04_torque_linear.png',
+    'fig05_tracking_nominal_k.png',
+    'fig06_error_norm_nominal_k.png',
+    'fig07_tracking_uncertain_k.png',
+    'fig08_error_norm_uncertain_k.png',
+    'fig09_tracking_comparison.png',
+    'fig10_error_norm_comparison.png',
+}
+PERMUTATION = [2, 0, 1]  # message field i holds joint PERMUTATION[i]
 
 
 @pytest.fixture(scope='module')
@@ -58,24 +70,44 @@ def _permuted_window(msg):
 
 
 def _window(record, period_ns, start):
-    """The /desired message of ticks start .. start + WINDOW - 1, as the trajectory node publishes it."""
+    """
+    The /desired message of ticks start .. start + WINDOW -
+    1, as the trajectory node publishes it.
+    """
     ticks = range(start, min(start + WINDOW, len(record.time)))
-    return desired_window_msg(start * period_ns, period_ns,
-                              [(record.q_d[k], record.dq_d[k], record.ddq_d[k]) for k in ticks])
+    return desired_window_msg(
+        start * period_ns,
+        period_ns,
+        [(record.q_d[k], record.dq_d[k], record.ddq_d[k]) for k in ticks],
+    )
 
 
-def write_run_bag(path, record, period_ns, chunk_size=DEFAULT_CHUNK_SIZE, permute=False, skip_commands=(),
-                  applied=None):
-    """Record ``record`` as the graph would: state k (effort = torque applied before it), command k, and each
-    /desired window when the clock reaches the middle of the previous one. ``applied`` overrides the torques
-    applied over each period (default: the commands)."""
+def write_run_bag(
+    path,
+    record,
+    period_ns,
+    chunk_size=DEFAULT_CHUNK_SIZE,
+    permute=False,
+    skip_commands=(),
+    applied=None,
+):
+    """
+    Record ``record`` as the graph would: state k (effort = torque applied before it), command k,
+    and each /desired window when the clock reaches the middle of the previous one. ``applied``
+    overrides the torques applied over each period (default: the commands).
+    """
     applied = record.tau if applied is None else applied
-    state_msg, window_msg = (_permuted_state, _permuted_window) if permute else (lambda m: m, lambda m: m)
+    state_msg, window_msg = (
+        (_permuted_state, _permuted_window) if permute else (lambda m: m, lambda m: m)
+    )
     with BagWriter(path, chunk_size=chunk_size) as writer:
         writer.add_topic(qos.JOINT_STATES, 'sensor_msgs/msg/JointState', OfferedQos(depth=100))
         writer.add_topic(qos.JOINT_COMMANDS, 'sensor_msgs/msg/JointState', OfferedQos(depth=100))
-        writer.add_topic(qos.DESIRED, 'trajectory_msgs/msg/JointTrajectory',
-                         OfferedQos(depth=4, durability='transient_local'))
+        writer.add_topic(
+            qos.DESIRED,
+            'trajectory_msgs/msg/JointTrajectory',
+            OfferedQos(depth=4, durability='transient_local'),
+        )
         next_window = 0
         for k in range(len(record.time)):
             stamp = k * period_ns
@@ -94,26 +126,36 @@ def write_run_bag(path, record, period_ns, chunk_size=DEFAULT_CHUNK_SIZE, permut
 
 def _assert_records_equal(actual, expected):
     for field in dataclasses.fields(expected):
-        np.testing.assert_array_equal(getattr(actual, field.name), getattr(expected, field.name), err_msg=field.name)
+        np.testing.assert_array_equal(
+            getattr(actual, field.name), getattr(expected, field.name), err_msg=field.name
+        )
 
 
 def _prefix(record, count):
-    return type(record)(**{field.name: getattr(record, field.name)[:count] for field in dataclasses.fields(record)})
+    return type(record)(
+        **{field.name: getattr(record, field.name)[:count] for field in dataclasses.fields(record)}
+    )
 
 
 def _without_ticks(record, ticks):
     keep = np.setdiff1d(np.arange(len(record.time)), list(ticks))
-    return type(record)(**{field.name: getattr(record, field.name)[keep] for field in dataclasses.fields(record)})
+    return type(record)(
+        **{field.name: getattr(record, field.name)[keep] for field in dataclasses.fields(record)}
+    )
 
 
 @pytest.fixture(scope='module')
 def sign_bag(paper_runs, period_ns, tmp_path_factory):
     """The chattering robust_sign run recorded: (record, bag directory)."""
     record = paper_runs['robust_sign'][0]
-    return record, write_run_bag(tmp_path_factory.mktemp('bags') / 'robust_sign', record, period_ns)
+    return record, write_run_bag(
+        tmp_path_factory.mktemp('bags') / 'robust_sign', record, period_ns
+    )
 
 
-# --- record_from_bag ---------------------------------------------------------------------------------------------
+# --- record_from_bag
+# ---------------------------------------------------------------------------------------------
+
 
 def test_bag_reads_back_to_the_offline_record(sign_bag):
     record, path = sign_bag
@@ -127,7 +169,9 @@ def test_bag_reads_back_to_the_offline_record(sign_bag):
 
 def test_joint_names_in_another_order_are_mapped(paper_runs, period_ns, tmp_path):
     record = paper_runs['pid'][0]
-    _assert_records_equal(record_from_bag(write_run_bag(tmp_path / 'pid', record, period_ns, permute=True)), record)
+    _assert_records_equal(
+        record_from_bag(write_run_bag(tmp_path / 'pid', record, period_ns, permute=True)), record
+    )
 
 
 def test_missing_ticks_warn_and_the_rest_is_analysed(paper_runs, period_ns, tmp_path):
@@ -140,11 +184,14 @@ def test_missing_ticks_warn_and_the_rest_is_analysed(paper_runs, period_ns, tmp_
 
 def test_truncated_bag_is_analysed_up_to_its_last_complete_chunk(sign_bag, period_ns, tmp_path):
     record, _ = sign_bag
-    complete = write_run_bag(tmp_path / 'complete', record, period_ns, chunk_size=16 * 1024) / 'complete_0.mcap'
+    complete = (
+        write_run_bag(tmp_path / 'complete', record, period_ns, chunk_size=16 * 1024)
+        / 'complete_0.mcap'
+    )
     data = complete.read_bytes()
     truncated = tmp_path / 'killed' / 'killed_0.mcap'
     truncated.parent.mkdir()
-    truncated.write_bytes(data[:int(0.7 * len(data))])
+    truncated.write_bytes(data[: int(0.7 * len(data))])
     with pytest.warns(TruncatedBagWarning) as caught:
         analysed = record_from_bag(truncated.parent)
     assert all(issubclass(warning.category, TruncatedBagWarning) for warning in caught)
@@ -156,15 +203,21 @@ def test_truncated_bag_is_analysed_up_to_its_last_complete_chunk(sign_bag, perio
 def test_torque_other_than_the_command_warns(paper_runs, period_ns, tmp_path):
     record = paper_runs['pid'][0]
     applied = record.tau.copy()
-    applied[500] = applied[499]   # a free-running plant held the previous command over [t_500, t_501)
+    applied[500] = applied[
+        499
+    ]  # a free-running plant held the previous command over [t_500, t_501)
     path = write_run_bag(tmp_path / 'held', record, period_ns, applied=applied)
-    with pytest.warns(UserWarning, match=r'in 1 of 1000 periods the plant applied .* t = 0\.501 s'):
+    with pytest.warns(
+        UserWarning, match=r'in 1 of 1000 periods the plant applied .* t = 0\.501 s'
+    ):
         _assert_records_equal(record_from_bag(path), record)
 
 
 def test_bag_without_commands_is_refused(paper_runs, period_ns, tmp_path):
     record = paper_runs['pid'][0]
-    path = write_run_bag(tmp_path / 'no_commands', record, period_ns, skip_commands=range(len(record.time)))
+    path = write_run_bag(
+        tmp_path / 'no_commands', record, period_ns, skip_commands=range(len(record.time))
+    )
     with pytest.raises(ValueError, match='no tick has a state, a command and a desired'):
         record_from_bag(path)
 
@@ -173,21 +226,32 @@ def test_analyze_bags_rows(paper_runs, period_ns, sign_bag, tmp_path):
     pid_record = paper_runs['pid'][0]
     pid_bag = write_run_bag(tmp_path / 'pid_run', pid_record, period_ns)
     rows = analyze_bags([sign_bag[1], pid_bag])
-    assert [(row['name'], row['bag']) for row in rows] == [('robust_sign', str(sign_bag[1])), ('pid_run', str(pid_bag))]
-    assert rows[1] == (dict.fromkeys(analysis.DESCRIPTION_KEYS) | {'name': 'pid_run', 'bag': str(pid_bag)}
-                       | pid_record.metrics())      # a bag without custom_data does not say what the run was
+    assert [(row['name'], row['bag']) for row in rows] == [
+        ('robust_sign', str(sign_bag[1])),
+        ('pid_run', str(pid_bag)),
+    ]
+    assert rows[1] == (
+        dict.fromkeys(analysis.DESCRIPTION_KEYS)
+        | {'name': 'pid_run', 'bag': str(pid_bag)}
+        | pid_record.metrics()
+    )  # a bag without custom_data does not say what the run was
 
 
 def test_analysis_and_report_need_no_ros(sign_bag):
-    code = ('import sys; from cyl_control import analysis, report; '
-            f'analysis.record_from_bag({str(sign_bag[1])!r}); '
-            'loaded = {"rclpy", "sensor_msgs", "trajectory_msgs", "builtin_interfaces"} & set(sys.modules); '
-            'assert not loaded, loaded')
+    code = (
+        'import sys; from cyl_control import analysis, report; '
+        f'analysis.record_from_bag({str(sign_bag[1])!r}); '
+        'loaded = {"rclpy", "sensor_msgs", "trajectory_msgs", "builtin_interfaces"} & '
+        'set(sys.modules); '
+        'assert not loaded, loaded'
+    )
     result = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True)
     assert result.returncode == 0, result.stderr
 
 
-# --- figures -----------------------------------------------------------------------------------------------------
+# --- figures
+# -----------------------------------------------------------------------------------------------------
+
 
 def _assert_png(path):
     data = path.read_bytes()
@@ -204,12 +268,19 @@ def test_paper_figures_writes_the_ten_pngs(paper_runs, tmp_path):
 
 def test_paper_figures_draws_only_figures_with_runs(paper_runs, tmp_path):
     paths = paper_figures({'pid': paper_runs['pid'][0]}, tmp_path)
-    assert [path.name for path in paths] == ['fig09_tracking_comparison.png', 'fig10_error_norm_comparison.png']
+    assert [path.name for path in paths] == [
+        'fig09_tracking_comparison.png',
+        'fig10_error_norm_comparison.png',
+    ]
 
 
 def test_run_figures(paper_runs, tmp_path):
     paths = run_figures(paper_runs['robust'][0], tmp_path / 'figures', 'robust')
-    assert [path.name for path in paths] == ['robust_tracking.png', 'robust_torque.png', 'robust_error_norm.png']
+    assert [path.name for path in paths] == [
+        'robust_tracking.png',
+        'robust_torque.png',
+        'robust_error_norm.png',
+    ]
     for path in paths:
         _assert_png(path)
 
@@ -223,7 +294,9 @@ def test_decimate_keeps_extremes_in_time_order():
     assert set(kept_time) <= set(time)
 
 
-# --- report.md ---------------------------------------------------------------------------------------------------
+# --- report.md
+# ---------------------------------------------------------------------------------------------------
+
 
 @pytest.fixture(scope='module')
 def paper_rows(paper_runs):
@@ -248,19 +321,27 @@ def _rows_with(rows, **changes):
 
 
 def test_report_has_scenario_metrics_and_linked_figures(paper_runs, paper_rows, tmp_path):
-    figures = paper_figures({name: record for name, (record, _) in paper_runs.items()}, tmp_path / 'figures')
+    figures = paper_figures(
+        {name: record for name, (record, _) in paper_runs.items()}, tmp_path / 'figures'
+    )
     scenario = PAPER_SERIES[0].build(SHORT)[0].config
     text = write_report(tmp_path, scenario, paper_rows, figures).read_text()
     assert '| run length [s] | 1 |' in text and '| scenario | paper |' in text
     for row in paper_rows:
-        assert f"| {row['name']} | {row['rms_error']:.4g} |" in text
+        assert f'| {row["name"]} | {row["rms_error"]:.4g} |' in text
     links = re.findall(r'!\[[^]]*\]\(([^)]+)\)', text)
-    assert len(links) == 10 and all(link.startswith('figures/') and (tmp_path / link).is_file() for link in links)
+    assert len(links) == 10 and all(
+        link.startswith('figures/') and (tmp_path / link).is_file() for link in links
+    )
 
 
 def test_report_names_the_best_controller_of_the_rows(paper_rows, tmp_path):
-    rows = _rows_with(paper_rows, pid={'rms_error': 1e-4, 'settling_time': 0.5},
-                      fopid={'iae': 1e-6}, robust={'itae': 1e-9, 'settling_time': 0.25})
+    rows = _rows_with(
+        paper_rows,
+        pid={'rms_error': 1e-4, 'settling_time': 0.5},
+        fopid={'iae': 1e-6},
+        robust={'itae': 1e-9, 'settling_time': 0.25},
+    )
     text = write_report(tmp_path, {'name': 'paper'}, rows, []).read_text()
     assert _comparison_cells(text, 'rms_error')[:3] == ['rms_error', 'pid', '0.0001']
     robust_rms = next(row['rms_error'] for row in rows if row['name'] == 'robust')
@@ -273,14 +354,18 @@ def test_report_names_the_best_controller_of_the_rows(paper_rows, tmp_path):
 
 
 def test_report_checks_the_papers_observations_against_the_rows(paper_rows, tmp_path):
-    rows = _rows_with(paper_rows, robust_sign={'rms_error': 1.0, 'torque_total_variation': 2.0},
-                      robust_linear={'rms_error': 0.5, 'torque_total_variation': 1.0},
-                      uncertain_k2={'rms_error': 10.0})
+    rows = _rows_with(
+        paper_rows,
+        robust_sign={'rms_error': 1.0, 'torque_total_variation': 2.0},
+        robust_linear={'rms_error': 0.5, 'torque_total_variation': 1.0},
+        uncertain_k2={'rms_error': 10.0},
+    )
     text = write_report(tmp_path, {'name': 'paper'}, rows, []).read_text()
     assert _observation(text, 'Figs. 1 and 3').endswith('1 (sign) vs 0.5 (u_rs): does not hold.')
     assert _observation(text, 'Figs. 2 and 4').startswith(
-        "- Figs. 2 and 4: the sign mode's torque chatters. Measured torque total variation 2 (sign) vs 1 (u_rs), "
-        "2 times larger: does not hold")
+        "- Figs. 2 and 4: the sign mode's torque chatters. Measured torque total variation 2 "
+        '(sign) vs 1 (u_rs), 2 times larger: does not hold'
+    )
     assert _observation(text, 'Figs. 7-8').endswith(': does not hold.')
 
 

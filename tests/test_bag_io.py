@@ -3,18 +3,27 @@
 import json
 import math
 import os
+from pathlib import Path
 import re
 import signal
 import subprocess
 import sys
 import warnings
-from pathlib import Path
 
-import pytest
-import yaml
 from builtin_interfaces.msg import Duration, Time
+from conftest import assert_same_fields, wire_cdr
+from cyl_msgs_util import bag_writer
+from cyl_msgs_util.bag_reader import (
+    bag_info,
+    jazzy_typestore,
+    read_bag,
+    read_messages,
+    TruncatedBagWarning,
+)
+from cyl_msgs_util.bag_writer import BagWriter, OfferedQos
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
+import pytest
 from rclpy.duration import Duration as RclpyDuration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
@@ -26,12 +35,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+import yaml
 
-from conftest import assert_same_fields, wire_cdr
-from cyl_msgs_util import bag_writer
-from cyl_msgs_util.bag_reader import (
-    TruncatedBagWarning, bag_info, jazzy_typestore, read_bag, read_messages)
-from cyl_msgs_util.bag_writer import BagWriter, OfferedQos
 
 RATE_HZ = 1000
 DURATION_S = 3
@@ -59,8 +64,11 @@ def installed_interface(type_name: str, suffix: str) -> Path:
 def rosidl_type_hash(type_name: str) -> str:
     """The RIHS01 hash rosidl generated for ``'pkg/msg/Type'`` (its ``.json`` type description)."""
     description = json.loads(installed_interface(type_name, '.json').read_text())
-    (hash_string,) = [entry['hash_string'] for entry in description['type_hashes']
-                      if entry['type_name'] == type_name]
+    (hash_string,) = [
+        entry['hash_string']
+        for entry in description['type_hashes']
+        if entry['type_name'] == type_name
+    ]
     return hash_string
 
 
@@ -74,20 +82,28 @@ def _messages_at(step: int):
     phase = 2 * math.pi * step / RATE_HZ
     header = Header(stamp=_stamp(time_ns), frame_id='base_link')
     joint_state = JointState(
-        header=header, name=JOINTS,
+        header=header,
+        name=JOINTS,
         position=[math.sin(phase), 0.3 + 0.1 * math.cos(phase), 0.5 + step * 1e-6],
         velocity=[math.cos(phase), -0.1 * math.sin(phase), 1e-3],
-        effort=[0.1 * step, -2.5, 1e-300])
+        effort=[0.1 * step, -2.5, 1e-300],
+    )
     points = [
         JointTrajectoryPoint(
-            positions=[math.sin(phase + k), 0.3, 0.5], velocities=[0.0, float(k), -1.0],
-            accelerations=[], effort=[],
-            time_from_start=Duration(sec=k, nanosec=(step * 1000 + k) % 1_000_000_000))
+            positions=[math.sin(phase + k), 0.3, 0.5],
+            velocities=[0.0, float(k), -1.0],
+            accelerations=[],
+            effort=[],
+            time_from_start=Duration(sec=k, nanosec=(step * 1000 + k) % 1_000_000_000),
+        )
         for k in range(1 + step % 3)
     ]
     trajectory = JointTrajectory(header=header, joint_names=JOINTS, points=points)
-    return [('/joint_states', joint_state), ('/arm_controller/joint_trajectory', trajectory),
-            ('/clock', Clock(clock=_stamp(time_ns)))]
+    return [
+        ('/joint_states', joint_state),
+        ('/arm_controller/joint_trajectory', trajectory),
+        ('/clock', Clock(clock=_stamp(time_ns))),
+    ]
 
 
 @pytest.fixture(scope='module')
@@ -96,8 +112,15 @@ def originals():
     records = []
     for step in range(RATE_HZ * DURATION_S):
         for topic, message in _messages_at(step):
-            records.append((topic, TOPIC_TYPES[topic], START_NS + step * 1_000_000, message,
-                            wire_cdr(message)))
+            records.append(
+                (
+                    topic,
+                    TOPIC_TYPES[topic],
+                    START_NS + step * 1_000_000,
+                    message,
+                    wire_cdr(message),
+                )
+            )
     return records
 
 
@@ -161,14 +184,19 @@ def test_rosbags_reads_every_field(bag, originals):
             assert connection.digest == rosidl_type_hash(TOPIC_TYPES[topic])
             (qos,) = connection.ext.offered_qos_profiles
             assert (qos.history.name, qos.reliability.name, qos.durability.name) == (
-                'KEEP_LAST', 'RELIABLE', 'VOLATILE')
+                'KEEP_LAST',
+                'RELIABLE',
+                'VOLATILE',
+            )
             assert qos.depth == (100 if topic == '/clock' else 10)
         decoded = _by_topic(
             (connection.topic, (time_ns, typestore.deserialize_cdr(raw, connection.msgtype)))
-            for connection, time_ns, raw in reader.messages())
+            for connection, time_ns, raw in reader.messages()
+        )
     expected = _messages_by_topic(originals)
     assert {topic: len(items) for topic, items in decoded.items()} == {
-        topic: len(items) for topic, items in expected.items()}
+        topic: len(items) for topic, items in expected.items()
+    }
     for topic, items in expected.items():
         for (want_ns, want), (got_ns, got) in zip(items, decoded[topic]):
             assert got_ns == want_ns
@@ -182,7 +210,8 @@ def test_mcap_ros2_decodes_with_embedded_schema(bag, originals):
         header, summary = reader.get_header(), reader.get_summary()
         decoded = _by_topic(
             (channel.topic, (message.log_time, schema, channel, value))
-            for schema, channel, message, value in reader.iter_decoded_messages())
+            for schema, channel, message, value in reader.iter_decoded_messages()
+        )
     assert header.profile == 'ros2' and 'cyl_msgs_util' in header.library
     assert len(summary.chunk_indexes) > 1
     chunk_compression = {'none': '', 'zstd': 'zstd', 'lz4': 'lz4'}[compression]
@@ -193,7 +222,10 @@ def test_mcap_ros2_decodes_with_embedded_schema(bag, originals):
         for (want_ns, want), (got_ns, schema, channel, got) in zip(items, decoded[topic]):
             assert got_ns == want_ns
             assert (schema.name, schema.encoding, channel.message_encoding) == (
-                TOPIC_TYPES[topic], 'ros2msg', 'cdr')
+                TOPIC_TYPES[topic],
+                'ros2msg',
+                'cdr',
+            )
             assert_same_fields(want, got, topic)
 
 
@@ -205,23 +237,34 @@ def test_metadata_yaml_matches_file(bag, originals):
         summary = reader.get_summary()
         (record,) = [m for m in reader.iter_metadata() if m.name == 'rosbag2']
     statistics = summary.statistics
-    counts_in_file = {summary.channels[channel_id].topic: count
-                      for channel_id, count in statistics.channel_message_counts.items()}
+    counts_in_file = {
+        summary.channels[channel_id].topic: count
+        for channel_id, count in statistics.channel_message_counts.items()
+    }
     first_ns, last_ns = originals[0][2], originals[-1][2]
 
     assert yaml.safe_load(record.metadata['serialized_metadata']) == metadata
     assert (metadata['version'], metadata['storage_identifier'], metadata['ros_distro']) == (
-        9, 'mcap', 'jazzy')
+        9,
+        'mcap',
+        'jazzy',
+    )
     assert metadata['relative_file_paths'] == ['cyl_run_0.mcap']
     assert metadata['message_count'] == statistics.message_count == len(originals)
     assert metadata['starting_time'] == {'nanoseconds_since_epoch': first_ns}
     assert metadata['duration'] == {'nanoseconds': last_ns - first_ns}
     assert (statistics.message_start_time, statistics.message_end_time) == (first_ns, last_ns)
     (file_info,) = metadata['files']
-    assert file_info == {'path': 'cyl_run_0.mcap', 'starting_time': metadata['starting_time'],
-                         'duration': metadata['duration'], 'message_count': len(originals)}
-    assert {t['topic_metadata']['name']: t['message_count']
-            for t in metadata['topics_with_message_count']} == counts_in_file
+    assert file_info == {
+        'path': 'cyl_run_0.mcap',
+        'starting_time': metadata['starting_time'],
+        'duration': metadata['duration'],
+        'message_count': len(originals),
+    }
+    assert {
+        t['topic_metadata']['name']: t['message_count']
+        for t in metadata['topics_with_message_count']
+    } == counts_in_file
     for topic_info in metadata['topics_with_message_count']:
         topic_metadata = topic_info['topic_metadata']
         assert topic_metadata['type'] == TOPIC_TYPES[topic_metadata['name']]
@@ -230,14 +273,23 @@ def test_metadata_yaml_matches_file(bag, originals):
     for channel in summary.channels.values():
         (qos,) = yaml.safe_load(channel.metadata['offered_qos_profiles'])
         assert (qos['history'], qos['reliability'], qos['durability']) == (
-            'keep_last', 'reliable', 'volatile')
+            'keep_last',
+            'reliable',
+            'volatile',
+        )
         assert channel.metadata['topic_type_hash'] == rosidl_type_hash(TOPIC_TYPES[channel.topic])
 
     info = bag_info(path)
     assert (info['message_count'], info['start_ns'], info['duration_ns'], info['truncated']) == (
-        len(originals), first_ns, last_ns - first_ns, False)
-    assert info['topics'] == {topic: {'type': TOPIC_TYPES[topic], 'message_count': count}
-                              for topic, count in counts_in_file.items()}
+        len(originals),
+        first_ns,
+        last_ns - first_ns,
+        False,
+    )
+    assert info['topics'] == {
+        topic: {'type': TOPIC_TYPES[topic], 'message_count': count}
+        for topic, count in counts_in_file.items()
+    }
 
 
 def test_anyreader_reads_every_message_and_the_custom_data(tmp_path, originals):
@@ -248,15 +300,20 @@ def test_anyreader_reads_every_message_and_the_custom_data(tmp_path, originals):
         for topic, _, log_time_ns, _, raw in records:
             writer.write(topic, raw, log_time_ns)
     with AnyReader([tmp_path / 'bag']) as reader:
-        decoded = [(connection.topic, time_ns, reader.deserialize(raw, connection.msgtype))
-                   for connection, time_ns, raw in reader.messages()]
+        decoded = [
+            (connection.topic, time_ns, reader.deserialize(raw, connection.msgtype))
+            for connection, time_ns, raw in reader.messages()
+        ]
     assert [(topic, time_ns) for topic, time_ns, _ in decoded] == [
-        (topic, time_ns) for topic, _, time_ns, _, _ in records]
+        (topic, time_ns) for topic, _, time_ns, _, _ in records
+    ]
     for (topic, _, message), original in zip(decoded, records):
         assert_same_fields(original[3], message, topic)
     metadata = yaml.safe_load((tmp_path / 'bag' / 'metadata.yaml').read_text())
     assert metadata['rosbag2_bagfile_information']['custom_data'] == {
-        'controller': '"pid"', 'k': '2'}
+        'controller': '"pid"',
+        'k': '2',
+    }
     with RosbagsReader(tmp_path / 'bag') as reader:
         assert reader.ros_distro == 'jazzy'
 
@@ -267,15 +324,20 @@ def test_existing_empty_directory_receives_the_bag(tmp_path):
         writer.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
         writer.write('/clock', wire_cdr(Clock(clock=Time(sec=1))), 1_000_000_000)
     assert sorted(path.name for path in (tmp_path / 'bag').iterdir()) == [
-        'bag_0.mcap', 'metadata.yaml']
+        'bag_0.mcap',
+        'metadata.yaml',
+    ]
     assert bag_info(tmp_path / 'bag')['message_count'] == 1
 
 
 def test_padded_serialize_message_output_is_refused_by_the_reader(tmp_path):
-    """read_messages takes CDR payloads as they travel (what the recorder stores): the trailing
-    bytes of rclpy's serialize_message are an error, not silently skipped."""
-    trajectory = JointTrajectory(joint_names=JOINTS, points=[JointTrajectoryPoint(
-        positions=[0.0, 0.3, 0.5])] * 2)
+    """
+    read_messages takes CDR payloads as they travel (what the recorder stores): the trailing
+    bytes of rclpy's serialize_message are an error, not silently skipped.
+    """
+    trajectory = JointTrajectory(
+        joint_names=JOINTS, points=[JointTrajectoryPoint(positions=[0.0, 0.3, 0.5])] * 2
+    )
     padded = serialize_message(trajectory)
     assert len(padded) > len(wire_cdr(trajectory)) + 3
     with BagWriter(tmp_path / 'bag') as writer:
@@ -323,7 +385,7 @@ def test_schemas_are_full_definitions_of_the_installed_interfaces(bag, parameter
     for type_name, definition in schemas.items():
         sections = _definition_sections(definition)
         names = [type_name] + [name.replace('/', '/msg/') for name, _ in sections[1:]]
-        assert len(set(names)) == len(names), type_name                # each nested type once
+        assert len(set(names)) == len(names), type_name  # each nested type once
         parsed, installed = {}, {}
         for name, (_, text) in zip(names, sections):
             parsed |= get_types_from_msg(text, name)
@@ -333,9 +395,13 @@ def test_schemas_are_full_definitions_of_the_installed_interfaces(bag, parameter
         referenced = {nested for _, fields in parsed.values() for nested in _message_types(fields)}
         assert referenced <= set(parsed), type_name
     assert [name for name, _ in _definition_sections(schemas['sensor_msgs/msg/JointState'])] == [
-        None, 'std_msgs/Header', 'builtin_interfaces/Time']
-    descriptor = [name for name, _ in _definition_sections(
-        schemas['rcl_interfaces/msg/ParameterDescriptor'])]
+        None,
+        'std_msgs/Header',
+        'builtin_interfaces/Time',
+    ]
+    descriptor = [
+        name for name, _ in _definition_sections(schemas['rcl_interfaces/msg/ParameterDescriptor'])
+    ]
     assert {'rcl_interfaces/FloatingPointRange', 'rcl_interfaces/IntegerRange'} <= set(descriptor)
 
 
@@ -354,14 +420,14 @@ def test_truncated_bag_recovers_prefix_with_warning(originals, tmp_path):
     data = (complete / 'complete_0.mcap').read_bytes()
     killed = tmp_path / 'killed'  # as a killed writer leaves it: no metadata.yaml, cut file
     killed.mkdir()
-    (killed / 'killed_0.mcap').write_bytes(data[:int(len(data) * 0.6)])
+    (killed / 'killed_0.mcap').write_bytes(data[: int(len(data) * 0.6)])
     expected = _raw_records(records)
 
     for path in (killed, killed / 'killed_0.mcap'):
         with pytest.warns(TruncatedBagWarning, match='truncated.*recovered') as caught:
             recovered = [tuple(message) for message in read_bag(path)]
         assert 0 < len(recovered) < len(records)
-        assert recovered == expected[:len(recovered)]
+        assert recovered == expected[: len(recovered)]
         assert f'recovered {len(recovered)} messages' in str(caught[0].message)
 
     info = bag_info(killed)
@@ -369,7 +435,7 @@ def test_truncated_bag_recovers_prefix_with_warning(originals, tmp_path):
     assert info['start_ns'] == records[0][2]
 
 
-CHILD_WRITER = r'''
+CHILD_WRITER = r"""
 import struct, sys
 from cyl_msgs_util.bag_writer import BagWriter
 writer = BagWriter(sys.argv[1], compression='lz4', chunk_size=4096)
@@ -381,13 +447,17 @@ for step in range(2_000_000):
     writer.write('/clock', cdr, time_ns)
     if step == 5000:
         print(step, flush=True)
-'''
+"""
 
 
 def test_killed_writer_leaves_complete_chunks_readable(tmp_path):
     environment = dict(os.environ, PYTHONPATH=str(Path(bag_writer.__file__).parents[1]))
-    child = subprocess.Popen([sys.executable, '-c', CHILD_WRITER, str(tmp_path / 'bag')],
-                             stdout=subprocess.PIPE, text=True, env=environment)
+    child = subprocess.Popen(
+        [sys.executable, '-c', CHILD_WRITER, str(tmp_path / 'bag')],
+        stdout=subprocess.PIPE,
+        text=True,
+        env=environment,
+    )
     try:
         written_before_kill = int(child.stdout.readline())
     finally:
@@ -403,28 +473,40 @@ def test_killed_writer_leaves_complete_chunks_readable(tmp_path):
 
 
 def test_offered_qos_from_rclpy_profile_is_recorded_as_rosbag2_does(tmp_path):
-    profile = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=4,
-                         reliability=ReliabilityPolicy.BEST_EFFORT,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                         deadline=RclpyDuration(seconds=1.5))
+    profile = QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=4,
+        reliability=ReliabilityPolicy.BEST_EFFORT,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        deadline=RclpyDuration(seconds=1.5),
+    )
     with BagWriter(tmp_path / 'bag') as writer:
         writer.add_topic('/from_rclpy', 'rosgraph_msgs/msg/Clock', OfferedQos.from_rclpy(profile))
         writer.add_topic('/default', 'rosgraph_msgs/msg/Clock')
     metadata = yaml.safe_load((tmp_path / 'bag' / 'metadata.yaml').read_text())
     topics = metadata['rosbag2_bagfile_information']['topics_with_message_count']
-    in_metadata = {entry['topic_metadata']['name']: entry['topic_metadata']['offered_qos_profiles']
-                   for entry in topics}
+    in_metadata = {
+        entry['topic_metadata']['name']: entry['topic_metadata']['offered_qos_profiles']
+        for entry in topics
+    }
     with open(tmp_path / 'bag' / 'bag_0.mcap', 'rb') as stream:
-        in_channels = {channel.topic: yaml.safe_load(channel.metadata['offered_qos_profiles'])
-                       for channel in make_reader(stream).get_summary().channels.values()}
+        in_channels = {
+            channel.topic: yaml.safe_load(channel.metadata['offered_qos_profiles'])
+            for channel in make_reader(stream).get_summary().channels.values()
+        }
     assert in_channels == in_metadata
     (recorded,) = in_metadata['/from_rclpy']
     assert recorded == {
-        'history': 'keep_last', 'depth': 4, 'reliability': 'best_effort',
-        'durability': 'transient_local', 'deadline': {'sec': 1, 'nsec': 500_000_000},
-        'lifespan': {'sec': 0, 'nsec': 0}, 'liveliness': 'system_default',
+        'history': 'keep_last',
+        'depth': 4,
+        'reliability': 'best_effort',
+        'durability': 'transient_local',
+        'deadline': {'sec': 1, 'nsec': 500_000_000},
+        'lifespan': {'sec': 0, 'nsec': 0},
+        'liveliness': 'system_default',
         'liveliness_lease_duration': {'sec': 0, 'nsec': 0},
-        'avoid_ros_namespace_conventions': False}
+        'avoid_ros_namespace_conventions': False,
+    }
     assert in_metadata['/default'][0]['deadline'] == {'sec': 9223372036, 'nsec': 854775807}
 
 
@@ -466,13 +548,19 @@ def test_writer_rejects_misuse(tmp_path):
 
 
 def test_truncation_anywhere_recovers_a_prefix(tmp_path):
-    """A bag cut at any byte (inside a record header too, as a full disk may leave it) reads back a prefix."""
+    """
+    A bag cut at any byte (inside a record header too, as a
+    full disk may leave it) reads back a prefix.
+    """
     from cyl_msgs_util.bag_reader import read_bag
+
     bag = tmp_path / 'bag'
     with BagWriter(bag, compression='lz4', chunk_size=2048) as writer:
         writer.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
         for i in range(400):
-            writer.write('/clock', serialize_message(Clock(clock=Time(sec=0, nanosec=i * 1000))), i * 1000)
+            writer.write(
+                '/clock', serialize_message(Clock(clock=Time(sec=0, nanosec=i * 1000))), i * 1000
+            )
     data = next(bag.glob('*.mcap')).read_bytes()
     originals = [m.raw for m in read_bag(bag)]
     cut_file = tmp_path / 'cut.mcap'
@@ -481,4 +569,4 @@ def test_truncation_anywhere_recovers_a_prefix(tmp_path):
         with warnings.catch_warnings():
             warnings.simplefilter('ignore')
             recovered = [m.raw for m in read_bag(cut_file)]
-        assert recovered == originals[:len(recovered)], cut
+        assert recovered == originals[: len(recovered)], cut

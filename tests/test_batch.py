@@ -1,21 +1,29 @@
 """Batch engine: every instance equals its run alone through the offline engine; ``cyl sweep``."""
+
 import json
 import subprocess
 import sys
 
+from conftest import short
+from cyl_control.batch import (
+    BATCH_CLASSES,
+    batch_controller,
+    format_sweep_table,
+    grid,
+    Instance,
+    run_batch,
+    sample,
+    StreamingMetrics,
+)
+from cyl_control.cli import main
+from cyl_control.controllers import make_controller
+from cyl_control.engine import run_offline, RunRecord
+from cyl_control.metrics import compute_metrics, METRIC_KEYS
+from cyl_sim.safety import SafetyLimits
+from cyl_sim.scenario import load_scenario
 import numpy as np
 import pytest
 
-from cyl_control.batch import (BATCH_CLASSES, Instance, StreamingMetrics, batch_controller,
-                               format_sweep_table, grid, run_batch, sample)
-from cyl_control.cli import main
-from cyl_control.controllers import make_controller
-from cyl_control.engine import RunRecord, run_offline
-from cyl_control.metrics import METRIC_KEYS, compute_metrics
-from cyl_sim.safety import SafetyLimits
-from cyl_sim.scenario import load_scenario
-
-from conftest import short
 
 STATES = ('q', 'dq', 'q_d', 'dq_d', 'ddq_d', 'tau')
 
@@ -32,7 +40,9 @@ INSTANCES = [
 def alone(scenario, instance, limits=SafetyLimits()):
     """``instance`` run by itself through the offline engine."""
     own = load_scenario(scenario.config | instance.scenario_overrides())
-    return run_offline(own, make_controller(instance.controller, own, **instance.params), limits=limits)
+    return run_offline(
+        own, make_controller(instance.controller, own, **instance.params), limits=limits
+    )
 
 
 def assert_metrics_close(actual: dict, expected: dict, rtol=1e-9):
@@ -41,7 +51,9 @@ def assert_metrics_close(actual: dict, expected: dict, rtol=1e-9):
         if expected[key] is None:
             assert actual[key] is None, key
         else:
-            np.testing.assert_allclose(actual[key], expected[key], rtol=rtol, atol=1e-12, err_msg=key)
+            np.testing.assert_allclose(
+                actual[key], expected[key], rtol=rtol, atol=1e-12, err_msg=key
+            )
 
 
 @pytest.fixture(scope='module')
@@ -60,7 +72,9 @@ def test_every_instance_equals_its_offline_run(scenario, batch, index):
     actual = batch.record.instance(index)
     np.testing.assert_array_equal(actual.time, expected.time)
     for name in STATES:
-        np.testing.assert_allclose(getattr(actual, name), getattr(expected, name), rtol=0, atol=1e-9, err_msg=name)
+        np.testing.assert_allclose(
+            getattr(actual, name), getattr(expected, name), rtol=0, atol=1e-9, err_msg=name
+        )
     assert_metrics_close(batch.metrics[index], expected.metrics())
     assert batch.finite[index]
 
@@ -96,8 +110,10 @@ def test_batch_record_metrics_are_the_per_run_metrics(batch):
     record = batch.record
     metrics = record.metrics()
     assert isinstance(metrics, list) and len(metrics) == len(INSTANCES)
-    assert metrics == [compute_metrics(record.time, record.q_d[i] - record.q[i], record.tau[i])
-                       for i in range(len(INSTANCES))]
+    assert metrics == [
+        compute_metrics(record.time, record.q_d[i] - record.q[i], record.tau[i])
+        for i in range(len(INSTANCES))
+    ]
     assert metrics == batch.metrics
 
 
@@ -107,16 +123,21 @@ def test_chunks_and_workers_assemble_the_same_record(scenario):
     for options in ({'chunk': 4}, {'chunk': 2, 'workers': 2}):
         assembled = run_batch(brief, INSTANCES, record=True, **options).record
         for name in ('time',) + STATES:
-            np.testing.assert_array_equal(getattr(assembled, name), getattr(whole, name), err_msg=name)
+            np.testing.assert_array_equal(
+                getattr(assembled, name), getattr(whole, name), err_msg=name
+            )
 
 
-@pytest.mark.parametrize('time_shape, signal_shapes', [
-    ((11,), [(10, 3)] * 6),                      # one tick short
-    ((11,), [(4, 11, 3)] * 5 + [(3, 11, 3)]),    # batch sizes differ
-    ((11,), [(11, 3)] * 5 + [(2, 11, 3)]),       # one run's and a batch's signals mixed
-    ((1, 11), [(11, 3)] * 6),                    # time not (N+1,)
-    ((11,), [(2, 2, 11, 3)] * 6),                # a fourth axis
-])
+@pytest.mark.parametrize(
+    'time_shape, signal_shapes',
+    [
+        ((11,), [(10, 3)] * 6),  # one tick short
+        ((11,), [(4, 11, 3)] * 5 + [(3, 11, 3)]),  # batch sizes differ
+        ((11,), [(11, 3)] * 5 + [(2, 11, 3)]),  # one run's and a batch's signals mixed
+        ((1, 11), [(11, 3)] * 6),  # time not (N+1,)
+        ((11,), [(2, 2, 11, 3)] * 6),  # a fourth axis
+    ],
+)
 def test_record_refuses_disagreeing_axes(time_shape, signal_shapes):
     signals = {name: np.zeros(shape) for name, shape in zip(STATES, signal_shapes)}
     with pytest.raises(ValueError, match=r'time \(N\+1,\) and every signal'):
@@ -125,14 +146,16 @@ def test_record_refuses_disagreeing_axes(time_shape, signal_shapes):
 
 @pytest.mark.parametrize('name', BATCH_CLASSES)
 def test_every_batched_controller_is_its_scalar_law_per_column(scenario, name):
-    varied = {'robust': [{'k': 0.5}, {'k': 1.0}, {'k': 2.0, 'c': 12.0}],
-              'pid': [{'kp': 10.0}, {'kp': 20.0, 'ki': 0.0}, {'kd': 40.0}]}[name]
+    varied = {
+        'robust': [{'k': 0.5}, {'k': 1.0}, {'k': 2.0, 'c': 12.0}],
+        'pid': [{'kp': 10.0}, {'kp': 20.0, 'ki': 0.0}, {'kd': 40.0}],
+    }[name]
     controllers = [make_controller(name, scenario, **params) for params in varied]
     batched = batch_controller(scenario, controllers)
     rng = np.random.default_rng(7)
     q, dq = rng.normal(size=(3, 3)), rng.normal(size=(3, 3))
     q_d, dq_d, ddq_d = scenario.trajectory.sample(0.1)
-    for tick in range(3):                        # state, as the PID integral, kept per column
+    for tick in range(3):  # state, as the PID integral, kept per column
         t = 0.1 + tick * scenario.period
         torque = batched.torque(t, q, dq, q_d[:, None], dq_d[:, None], ddq_d[:, None])
         assert torque.shape == (3, len(controllers))
@@ -153,8 +176,8 @@ def test_streaming_metrics_on_random_signals():
     count, size = 257, 4
     time = np.arange(count) * 1e-3
     error = rng.normal(scale=0.02, size=(count, 3, size))
-    error[200:, :, 1] *= 0.01                      # instance 1 settles, at tick 200
-    error[:, :, 2] *= 0.01                         # instance 2 is always settled
+    error[200:, :, 1] *= 0.01  # instance 1 settles, at tick 200
+    error[:, :, 2] *= 0.01  # instance 2 is always settled
     torque = rng.normal(scale=50.0, size=(count, 3, size))
     streaming = StreamingMetrics(size)
     for k in range(count):
@@ -180,14 +203,17 @@ def test_torque_clamp_as_the_offline_engine(scenario):
         run = result.record.instance(index)
         np.testing.assert_allclose(run.q, expected.q, rtol=0, atol=1e-9)
         np.testing.assert_allclose(run.tau, expected.tau, rtol=0, atol=1e-9)
-    over = np.abs(result.record.tau[:, :-1]) > np.array(limits.torque_limit)   # tau_N not applied
+    over = np.abs(result.record.tau[:, :-1]) > np.array(limits.torque_limit)  # tau_N not applied
     np.testing.assert_array_equal(result.saturated, over.any(axis=2).sum(axis=1))
     assert np.all(result.saturated > 0)
 
 
 def test_chunks_do_not_change_results(scenario):
     instances = sample(5, (0.8, 1.3), seed=1, k=[0.5, 2.0], mode=['sign', 'linear'])
-    whole, chunked = run_batch(short(scenario, 0.3), instances), run_batch(short(scenario, 0.3), instances, chunk=3)
+    whole, chunked = (
+        run_batch(short(scenario, 0.3), instances),
+        run_batch(short(scenario, 0.3), instances, chunk=3),
+    )
     assert whole.metrics == chunked.metrics
     assert [row['mass_scale'] for row in whole.rows()] == [i.mass_scale for i in instances]
 
@@ -195,70 +221,130 @@ def test_chunks_do_not_change_results(scenario):
 def test_workers_give_the_same_results(scenario):
     instances = sample(6, (0.8, 1.3), seed=4, mode=['sign', 'saturation'])
     alone_process = run_batch(short(scenario, 0.2), instances)
-    assert run_batch(short(scenario, 0.2), instances, workers=2, chunk=4).metrics == alone_process.metrics
+    assert (
+        run_batch(short(scenario, 0.2), instances, workers=2, chunk=4).metrics
+        == alone_process.metrics
+    )
 
 
 def test_grid_sample_and_rows(scenario):
     instances = grid(mass_scale=[1.0, 1.2], k=[0.5, 1.0], c=[10.0], mode=['linear', 'sign'])
     assert len(instances) == 8 and {i.params['mode'] for i in instances} == {'linear', 'sign'}
     drawn = sample(4, (0.9, 1.1), seed=5)
-    assert drawn == sample(4, (0.9, 1.1), seed=5) and all(0.9 <= i.mass_scale <= 1.1 for i in drawn)
+    assert drawn == sample(4, (0.9, 1.1), seed=5) and all(
+        0.9 <= i.mass_scale <= 1.1 for i in drawn
+    )
     rows = run_batch(short(scenario, 0.2), instances[:2] + [Instance()]).rows()
-    assert {'controller', 'mode', 'k', 'c', 'mass_scale', 'finite', 'saturated'} | set(METRIC_KEYS) == set(rows[0])
-    assert rows[2]['mass_scale'] == 1.2 and rows[2]['k'] == 1.0 and rows[2]['c'] == 15.0   # the defaults
+    assert {'controller', 'mode', 'k', 'c', 'mass_scale', 'finite', 'saturated'} | set(
+        METRIC_KEYS
+    ) == set(rows[0])
+    assert (
+        rows[2]['mass_scale'] == 1.2 and rows[2]['k'] == 1.0 and rows[2]['c'] == 15.0
+    )  # the defaults
     assert format_sweep_table(rows).count('\n') == 4
 
 
-@pytest.mark.parametrize('instances, message', [
-    ([Instance(controller='fopid')], 'batch engine runs robust, pid'),
-    ([Instance(params={'k': -1.0})], 'parameter k must be >= 0'),
-    ([Instance(mass_scale=0.0)], 'mass scales must be positive'),
-    ([], 'at least one instance'),
-])
+@pytest.mark.parametrize(
+    'instances, message',
+    [
+        ([Instance(controller='fopid')], 'batch engine runs robust, pid'),
+        ([Instance(params={'k': -1.0})], 'parameter k must be >= 0'),
+        ([Instance(mass_scale=0.0)], 'mass scales must be positive'),
+        ([], 'at least one instance'),
+    ],
+)
 def test_bad_instances(scenario, instances, message):
     with pytest.raises(ValueError, match=message):
         run_batch(scenario, instances)
 
 
 def test_cyl_sweep_writes_json_and_prints_a_table(tmp_path, capsys):
-    argv = ['sweep', '--duration', '0.5', '--k', '0.5', '1', '--c', '10', '15', '--mass-scale', '1.0', '1.2',
-            '--mode', 'linear', '--out', str(tmp_path)]
+    argv = [
+        'sweep',
+        '--duration',
+        '0.5',
+        '--k',
+        '0.5',
+        '1',
+        '--c',
+        '10',
+        '15',
+        '--mass-scale',
+        '1.0',
+        '1.2',
+        '--mode',
+        'linear',
+        '--out',
+        str(tmp_path),
+    ]
     assert main(argv) == 0
     out = capsys.readouterr().out
     data = json.loads((tmp_path / 'sweep.json').read_text())
     assert data['scenario']['duration'] == 0.5
     rows = data['rows']
     assert len(rows) == 8
-    assert {(r['k'], r['c'], r['mass_scale'], r['mode']) for r in rows} == \
-        {(k, c, s, 'linear') for k in (0.5, 1.0) for c in (10.0, 15.0) for s in (1.0, 1.2)}
+    assert {(r['k'], r['c'], r['mass_scale'], r['mode']) for r in rows} == {
+        (k, c, s, 'linear') for k in (0.5, 1.0) for c in (10.0, 15.0) for s in (1.0, 1.2)
+    }
     assert set(METRIC_KEYS) <= set(rows[0])
     assert 'rms_error' in out and out.count('\nlinear') == 8
     # each row is the offline run of its instance
     scenario = short(load_scenario('paper'), 0.5)
     row = next(r for r in rows if (r['k'], r['c'], r['mass_scale']) == (0.5, 10.0, 1.0))
-    expected = alone(scenario, Instance(1.0, 'robust', {'mode': 'linear', 'k': 0.5, 'c': 10.0})).metrics()
+    expected = alone(
+        scenario, Instance(1.0, 'robust', {'mode': 'linear', 'k': 0.5, 'c': 10.0})
+    ).metrics()
     assert_metrics_close({key: row[key] for key in METRIC_KEYS}, expected)
 
 
 def test_cyl_sweep_samples(tmp_path, capsys):
-    assert main(['sweep', '--duration', '0.2', '--samples', '6', '--seed', '2', '--mass-range', '0.9', '1.1',
-                 '--mode', 'sign', 'linear', '--out', str(tmp_path)]) == 0
+    assert (
+        main(
+            [
+                'sweep',
+                '--duration',
+                '0.2',
+                '--samples',
+                '6',
+                '--seed',
+                '2',
+                '--mass-range',
+                '0.9',
+                '1.1',
+                '--mode',
+                'sign',
+                'linear',
+                '--out',
+                str(tmp_path),
+            ]
+        )
+        == 0
+    )
     rows = json.loads((tmp_path / 'sweep.json').read_text())['rows']
     assert len(rows) == 12 and all(0.9 <= r['mass_scale'] <= 1.1 for r in rows)
     assert {r['mode'] for r in rows} == {'sign', 'linear'}
 
 
-@pytest.mark.parametrize('argv, message', [
-    (['sweep', '--k', '-1'], 'parameter k must be >= 0'),
-    (['sweep', '--samples', '0'], 'number of samples must be positive'),
-    (['sweep', '--samples', '3', '--mass-scale', '1.0'], '--samples and --mass-scale exclude each other'),
-    (['sweep', '--samples', '3', '--mass-range', '1.2', '0.8'], 'mass range must be 0 < low <= high'),
-    (['sweep', '--mass-range', '0.5', '1.5'], '--mass-range applies to --samples only'),
-    (['sweep', '--mass-scale', '-1'], 'mass scales must be positive'),
-    (['sweep', '--duration', '-2'], "'duration' must be positive"),
-    (['sweep', '--scenario', 'nope.yaml'], 'cannot read scenario file'),
-    (['sweep', '--workers', '0'], 'workers must be a positive integer'),
-])
+@pytest.mark.parametrize(
+    'argv, message',
+    [
+        (['sweep', '--k', '-1'], 'parameter k must be >= 0'),
+        (['sweep', '--samples', '0'], 'number of samples must be positive'),
+        (
+            ['sweep', '--samples', '3', '--mass-scale', '1.0'],
+            '--samples and --mass-scale exclude each other',
+        ),
+        (
+            ['sweep', '--samples', '3', '--mass-range', '1.2', '0.8'],
+            'mass range must be 0 < low <= high',
+        ),
+        (['sweep', '--mass-range', '0.5', '1.5'], '--mass-range applies to --samples only'),
+        (['sweep', '--mass-scale', '-1'], 'mass scales must be positive'),
+        (['sweep', '--duration', '-2'], "'duration' must be positive"),
+        (['sweep', '--scenario', 'nope.yaml'], 'cannot read scenario file'),
+        (['sweep', '--workers', '0'], 'workers must be a positive integer'),
+    ],
+)
 def test_cyl_sweep_bad_input_is_one_line_and_status_2(argv, message, capsys):
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -266,9 +352,23 @@ def test_cyl_sweep_bad_input_is_one_line_and_status_2(argv, message, capsys):
 
 
 def test_cyl_sweep_help_and_bad_choice_through_the_executable():
-    result = subprocess.run([sys.executable, '-m', 'cyl_control.cli', 'sweep', '--help'], capture_output=True,
-                            text=True)
-    assert result.returncode == 0 and 'usage: cyl sweep' in result.stdout and '--mass-range' in result.stdout
-    result = subprocess.run([sys.executable, '-m', 'cyl_control.cli', 'sweep', '--mode', 'bang'],
-                            capture_output=True, text=True)
-    assert result.returncode == 2 and "invalid choice: 'bang'" in result.stderr and 'Traceback' not in result.stderr
+    result = subprocess.run(
+        [sys.executable, '-m', 'cyl_control.cli', 'sweep', '--help'],
+        capture_output=True,
+        text=True,
+    )
+    assert (
+        result.returncode == 0
+        and 'usage: cyl sweep' in result.stdout
+        and '--mass-range' in result.stdout
+    )
+    result = subprocess.run(
+        [sys.executable, '-m', 'cyl_control.cli', 'sweep', '--mode', 'bang'],
+        capture_output=True,
+        text=True,
+    )
+    assert (
+        result.returncode == 2
+        and "invalid choice: 'bang'" in result.stderr
+        and 'Traceback' not in result.stderr
+    )

@@ -1,18 +1,28 @@
-"""The four controllers: laws, stability, fractional operator, Riccati, estimation, input checks."""
+"""
+The four controllers: laws, stability, fractional
+operator, Riccati, estimation, input checks.
+"""
+
 import math
 
+from cyl_control.controllers import CONTROLLERS, make_controller
+from cyl_control.controllers.adaptive_optimal import linearised_error_dynamics, lqr_gain
+from cyl_control.controllers.robust import robust_bounds, sliding_surface
+from cyl_control.engine import run_offline
+from cyl_control.fractional import GrunwaldLetnikov
 import numpy as np
 import pytest
 from scipy.special import gamma
 
-from cyl_control.controllers import CONTROLLERS, make_controller
-from cyl_control.controllers.adaptive_optimal import lqr_gain, linearised_error_dynamics
-from cyl_control.controllers.robust import robust_bounds, sliding_surface
-from cyl_control.engine import run_offline
-from cyl_control.fractional import GrunwaldLetnikov
 
-STATE = dict(t=0.0, q=[0.1, 0.3, 0.2], dq=[0.0, 0.0, 0.0], q_d=[0.0, 0.4, 0.3], dq_d=[0.5, 0.1, 0.1],
-             ddq_d=[0.0, 0.0, 0.0])
+STATE = {
+    't': 0.0,
+    'q': [0.1, 0.3, 0.2],
+    'dq': [0.0, 0.0, 0.0],
+    'q_d': [0.0, 0.4, 0.3],
+    'dq_d': [0.5, 0.1, 0.1],
+    'ddq_d': [0.0, 0.0, 0.0],
+}
 
 
 def test_pid_law(paper):
@@ -28,13 +38,20 @@ def test_robust_law_by_mode(paper):
     error_rate = np.subtract(STATE['dq_d'], STATE['dq'])
     surface = sliding_surface(error, error_rate, 15.0)
     bounds = robust_bounds(paper, 15.0)
-    u_eq = bounds['alpha'] * np.linalg.norm(STATE['dq_d']) + bounds['d'] * np.linalg.norm(error_rate) + bounds['phi']
+    u_eq = (
+        bounds['alpha'] * np.linalg.norm(STATE['dq_d'])
+        + bounds['d'] * np.linalg.norm(error_rate)
+        + bounds['phi']
+    )
     q2 = STATE['q'][1]
-    inertia = np.array([1.0 + 5.0 * q2 ** 2, 5.0, 1.0])
-    coriolis_ff = np.array([5.0 * q2 * 0.0 * 0.5, -5.0 * q2 * 0.0 * 0.5, 0.0])   # dq = 0
+    inertia = np.array([1.0 + 5.0 * q2**2, 5.0, 1.0])
+    coriolis_ff = np.array([5.0 * q2 * 0.0 * 0.5, -5.0 * q2 * 0.0 * 0.5, 0.0])  # dq = 0
     gravity = np.array([0.0, 0.0, -9.81])
-    for mode, switch in [('sign', np.sign(surface)), ('linear', surface),
-                         ('saturation', np.clip(surface / 0.05, -1, 1))]:
+    for mode, switch in [
+        ('sign', np.sign(surface)),
+        ('linear', surface),
+        ('saturation', np.clip(surface / 0.05, -1, 1)),
+    ]:
         tau = make_controller('robust', paper, mode=mode).compute(**STATE)
         assert np.allclose(tau, inertia * u_eq * switch + coriolis_ff + gravity), mode
 
@@ -52,12 +69,17 @@ def test_robust_defaults_follow_the_design_uncertainty(paper):
 
 
 def test_lyapunov_function_decreases_in_sign_mode(nominal):
-    """V = 1/2 S'S decreases every tick of the reaching phase, then stays in the discretisation band."""
+    """
+    V = 1/2 S'S decreases every tick of the reaching phase,
+    then stays in the discretisation band.
+    """
     controller = make_controller('robust', nominal, mode='sign', c=15.0)
     record = run_offline(nominal, controller)
     error_rate = record.dq_d - record.dq
     V = 0.5 * np.sum(sliding_surface(record.error, error_rate, 15.0) ** 2, axis=1)
-    largest_step = np.max(np.abs(np.diff(record.dq, axis=0)))       # per-tick velocity change: the chattering scale
+    largest_step = np.max(
+        np.abs(np.diff(record.dq, axis=0))
+    )  # per-tick velocity change: the chattering scale
     band = 0.5 * 3 * (2 * largest_step) ** 2
     reached = int(np.argmax(V < band))
     assert 0 < reached * nominal.period < 1.0
@@ -89,12 +111,14 @@ def test_grunwald_letnikov_short_memory_uses_the_last_samples():
         full.update([x])
         value = short.update([x])[0]
     w = full._weights[:3]
-    assert value == pytest.approx(0.01 ** -0.5 * (w[0] * 16 + w[1] * 8 + w[2] * 4))
+    assert value == pytest.approx(0.01**-0.5 * (w[0] * 16 + w[1] * 8 + w[2] * 4))
 
 
 def test_riccati_residual_is_zero(paper):
     controller = make_controller('adaptive_optimal', paper)
-    A, B = linearised_error_dynamics(paper.nominal, np.array([0.1, 0.4, 0.2]), np.array([0.5, -0.3, 0.2]))
+    A, B = linearised_error_dynamics(
+        paper.nominal, np.array([0.1, 0.4, 0.2]), np.array([0.5, -0.3, 0.2])
+    )
     K, P = lqr_gain(A, B, controller.Q, controller.R)
     residual = A.T @ P + P @ A - P @ B @ np.linalg.solve(controller.R, B.T) @ P + controller.Q
     assert np.max(np.abs(residual)) < 1e-8 * np.max(np.abs(P))
@@ -113,7 +137,9 @@ def test_parameter_estimates_move_toward_the_true_values(excited):
 def test_paper_ranking(paper):
     rms = {}
     for name, overrides in [('sign', {'mode': 'sign'}), ('linear', {'mode': 'linear'})]:
-        rms[name] = run_offline(paper, make_controller('robust', paper, **overrides)).metrics()['rms_error']
+        rms[name] = run_offline(paper, make_controller('robust', paper, **overrides)).metrics()[
+            'rms_error'
+        ]
     for name in ('pid', 'fopid'):
         rms[name] = run_offline(paper, make_controller(name, paper)).metrics()['rms_error']
     assert rms['sign'] < rms['linear'] < rms['pid']
@@ -126,11 +152,15 @@ def test_bad_inputs_are_named(paper, name):
     with pytest.raises(ValueError, match='3 entries'):
         controller.compute(0.0, [0.0, 0.0], [0.0] * 3, [0.0] * 3, [0.0] * 3, [0.0] * 3)
     with pytest.raises(ValueError, match='not finite: dq'):
-        controller.compute(0.0, [0.0] * 3, [0.0, float('nan'), 0.0], [0.0] * 3, [0.0] * 3, [0.0] * 3)
+        controller.compute(
+            0.0, [0.0] * 3, [0.0, float('nan'), 0.0], [0.0] * 3, [0.0] * 3, [0.0] * 3
+        )
 
 
-@pytest.mark.parametrize('name, parameter', [('pid', 'kp'), ('fopid', 'kd'), ('robust', 'k'),
-                                             ('adaptive_optimal', 'adaptation_gain')])
+@pytest.mark.parametrize(
+    'name, parameter',
+    [('pid', 'kp'), ('fopid', 'kd'), ('robust', 'k'), ('adaptive_optimal', 'adaptation_gain')],
+)
 def test_negative_gains_are_refused(paper, name, parameter):
     with pytest.raises(ValueError, match=f'parameter {parameter} must be >= 0'):
         make_controller(name, paper, **{parameter: -1.0})
@@ -147,10 +177,15 @@ def test_unknown_parameter_and_mode_are_refused(paper):
 
 @pytest.mark.parametrize('alpha', [0.35, 0.8, -0.5, -1.2])
 def test_grunwald_letnikov_agrees_with_differint(alpha):
-    """Independent check: differint's GL at the end of the domain equals the streaming operator's value."""
+    """
+    Independent check: differint's GL at the end of the
+    domain equals the streaming operator's value.
+    """
     from differint.differint import GL
+
     def signal(t):
-        return np.sin(3 * t) + t ** 2 + 0.5
+        return np.sin(3 * t) + t**2 + 0.5
+
     for end in (0.25, 1.0):
         grid = np.linspace(0.0, end, 400)
         operator = GrunwaldLetnikov(alpha, grid[1] - grid[0], 1)

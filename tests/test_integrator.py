@@ -1,13 +1,16 @@
 """RK4 order against scipy, the zero-order-hold plant and its input checks."""
+
+from cyl_sim.integrator import Plant, rk4_step, seconds
+from cyl_sim.model import Disturbances, Manipulator, ManipulatorParameters
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from cyl_sim.integrator import Plant, rk4_step, seconds
-from cyl_sim.model import Disturbances, Manipulator, ManipulatorParameters
 
 # smooth case: viscous friction and T_d, no static friction (its sign() is not smooth)
-SMOOTH = Manipulator(ManipulatorParameters(), Disturbances(viscous=(0.9,) * 3, external=(10.0,) * 3))
+SMOOTH = Manipulator(
+    ManipulatorParameters(), Disturbances(viscous=(0.9,) * 3, external=(10.0,) * 3)
+)
 TAU = (2.0, 1.0, -8.0)
 X0 = [0.1, 0.3, 0.2, 0.5, -0.2, 0.1]
 T_END = 1.0
@@ -25,7 +28,9 @@ def rk4_solution(steps):
 
 
 def test_rk4_converges_at_fourth_order():
-    reference = solve_ivp(derivative, (0, T_END), X0, method='DOP853', rtol=1e-10, atol=1e-12).y[:, -1]
+    reference = solve_ivp(derivative, (0, T_END), X0, method='DOP853', rtol=1e-10, atol=1e-12).y[
+        :, -1
+    ]
     errors = [np.linalg.norm(rk4_solution(n) - reference) for n in (20, 40, 80)]
     orders = np.log2(np.array(errors[:-1]) / np.array(errors[1:]))
     assert errors[-1] < 1e-7
@@ -40,7 +45,9 @@ def test_plant_holds_torque_over_the_period_and_substeps_refine():
         fine.step(TAU)
     reference = rk4_solution(800)
     assert coarse.time_ns == 1_000_000_000 and seconds(coarse.time_ns) == 1.0
-    assert np.linalg.norm(np.r_[fine.q, fine.dq] - reference) < np.linalg.norm(np.r_[coarse.q, coarse.dq] - reference)
+    assert np.linalg.norm(np.r_[fine.q, fine.dq] - reference) < np.linalg.norm(
+        np.r_[coarse.q, coarse.dq] - reference
+    )
     assert np.allclose(np.r_[fine.q, fine.dq], reference, atol=1e-6)
 
 
@@ -51,7 +58,9 @@ def test_plant_reset_returns_to_initial_state():
     assert plant.tick == 0 and plant.q.tolist() == X0[:3] and plant.dq.tolist() == X0[3:]
 
 
-@pytest.mark.parametrize('tau, message', [([1.0, 2.0], 'shape'), ([1.0, float('nan'), 0.0], 'finite')])
+@pytest.mark.parametrize(
+    'tau, message', [([1.0, 2.0], 'shape'), ([1.0, float('nan'), 0.0], 'finite')]
+)
 def test_bad_torque_is_refused(tau, message):
     plant = Plant(SMOOTH, 1_000_000, X0[:3], X0[3:])
     with pytest.raises(ValueError, match=message):

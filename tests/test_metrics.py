@@ -1,14 +1,16 @@
 """Metric definitions on signals with known answers."""
+
+from cyl_control.metrics import compute_metrics, METRIC_KEYS, settling_time
 import numpy as np
 import pytest
-
-from cyl_control.metrics import METRIC_KEYS, compute_metrics, settling_time
 
 
 def test_metrics_of_a_decaying_error():
     time = np.linspace(0.0, 2.0, 2001)
     error = np.stack([np.exp(-5 * time), np.zeros_like(time), np.zeros_like(time)], axis=1)
-    torque = np.stack([np.ones_like(time), -2 * np.ones_like(time), np.where(time < 1, 0.0, 3.0)], axis=1)
+    torque = np.stack(
+        [np.ones_like(time), -2 * np.ones_like(time), np.where(time < 1, 0.0, 3.0)], axis=1
+    )
     m = compute_metrics(time, error, torque)
     assert set(m) == set(METRIC_KEYS)
     assert m['iae'] == pytest.approx((1 - np.exp(-10)) / 5, rel=1e-5)

@@ -1,9 +1,19 @@
 """Dynamics of Eq. 30-36: Properties 1-2, Eq. 1 consistency, the linear parameterisation."""
+
+from cyl_sim.model import (
+    coriolis_matrix,
+    Disturbances,
+    gravity_vector,
+    inertia_matrix,
+    Manipulator,
+    ManipulatorParameters,
+    regressor,
+    rigid_body_torque,
+    sign,
+)
 import numpy as np
 import pytest
 
-from cyl_sim.model import (Disturbances, Manipulator, ManipulatorParameters, coriolis_matrix, gravity_vector,
-                           inertia_matrix, regressor, rigid_body_torque, sign)
 
 RNG = np.random.default_rng(7)
 PARAMS = ManipulatorParameters(J13=1.3, m2=0.8, m3=1.1)
@@ -18,7 +28,9 @@ def test_inertia_is_symmetric_positive_definite():
     for q, _ in random_states():
         M = inertia_matrix(PARAMS, q)
         assert np.allclose(M, M.T)
-        assert np.linalg.eigvalsh(M).min() >= min(PARAMS.J13, PARAMS.m3, PARAMS.radial_mass) - 1e-12
+        assert (
+            np.linalg.eigvalsh(M).min() >= min(PARAMS.J13, PARAMS.m3, PARAMS.radial_mass) - 1e-12
+        )
 
 
 def test_inertia_derivative_minus_twice_coriolis_is_skew_symmetric():
@@ -54,13 +66,19 @@ def test_joint_acceleration_accepts_a_batch(paper):
     q, dq, tau = RNG.normal(size=(3, 5)), RNG.normal(size=(3, 5)), RNG.normal(size=(3, 5))
     batch = np.array(plant.joint_acceleration(0.3, *q, *dq, *tau))
     for i in range(5):
-        assert np.allclose(batch[:, i], plant.joint_acceleration(0.3, *q[:, i], *dq[:, i], *tau[:, i]))
+        assert np.allclose(
+            batch[:, i], plant.joint_acceleration(0.3, *q[:, i], *dq[:, i], *tau[:, i])
+        )
 
 
 def test_regressor_is_linear_in_lumped_parameters():
     for q, dq in random_states():
         v, a = RNG.normal(size=3), RNG.normal(size=3)
-        expected = inertia_matrix(PARAMS, q) @ a + coriolis_matrix(PARAMS, q, dq) @ v + gravity_vector(PARAMS)
+        expected = (
+            inertia_matrix(PARAMS, q) @ a
+            + coriolis_matrix(PARAMS, q, dq) @ v
+            + gravity_vector(PARAMS)
+        )
         assert np.allclose(regressor(PARAMS, q, dq, v, a) @ PARAMS.linear_parameters(), expected)
 
 
@@ -68,8 +86,11 @@ def test_rigid_body_torque_is_the_matrix_form_for_floats_and_batches():
     q, dq, v, a = (RNG.normal(size=(3, 5)) for _ in range(4))
     batched = np.array(rigid_body_torque(PARAMS, q, dq, v, a))
     for i in range(5):
-        expected = (inertia_matrix(PARAMS, q[:, i]) @ a[:, i] + coriolis_matrix(PARAMS, q[:, i], dq[:, i]) @ v[:, i]
-                    + gravity_vector(PARAMS))
+        expected = (
+            inertia_matrix(PARAMS, q[:, i]) @ a[:, i]
+            + coriolis_matrix(PARAMS, q[:, i], dq[:, i]) @ v[:, i]
+            + gravity_vector(PARAMS)
+        )
         single = rigid_body_torque(PARAMS, *(x[:, i].tolist() for x in (q, dq, v, a)))
         assert all(isinstance(value, float) for value in single)
         np.testing.assert_allclose(single, expected, rtol=1e-13, atol=1e-13)

@@ -2,14 +2,15 @@
 
 import ast
 import os
+from pathlib import Path
 import shutil
 import subprocess
 import sys
-from pathlib import Path
 
-import pytest
 from ament_index_python import get_package_prefix
 from cyl_venv.ament_shim import PACKAGES as SHIM_PACKAGES
+import pytest
+
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / 'ros2_ws' / 'src'
@@ -30,29 +31,39 @@ def console_scripts(package):
 
 def clean_env(**extra):
     """Return os.environ without ROS/colcon path variables, updated with ``extra``."""
-    env = {k: v for k, v in os.environ.items()
-           if k not in ('AMENT_PREFIX_PATH', 'COLCON_PREFIX_PATH', 'CMAKE_PREFIX_PATH')}
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if k not in ('AMENT_PREFIX_PATH', 'COLCON_PREFIX_PATH', 'CMAKE_PREFIX_PATH')
+    }
     env.update(extra)
     return env
 
 
 def run(cmd, **kwargs):
     """Run ``cmd`` capturing text output."""
-    return subprocess.run([str(c) for c in cmd], capture_output=True, text=True, timeout=120, **kwargs)
+    return subprocess.run(
+        [str(c) for c in cmd], capture_output=True, text=True, timeout=120, **kwargs
+    )
 
 
 def run_shim(prefix, path):
     """Run the shim on ``prefix`` with ``PATH=path``; assert success and return stdout."""
-    proc = run([sys.executable, '-m', 'cyl_venv.ament_shim', '--prefix', prefix],
-               env=clean_env(PATH=str(path)))
+    proc = run(
+        [sys.executable, '-m', 'cyl_venv.ament_shim', '--prefix', prefix],
+        env=clean_env(PATH=str(path)),
+    )
     assert proc.returncode == 0, proc.stderr
     return proc.stdout
 
 
 def snapshot(prefix):
     """Return {relative path: content or link target} of every file below ``prefix``."""
-    return {str(p.relative_to(prefix)): os.readlink(p) if p.is_symlink() else p.read_bytes()
-            for p in sorted(prefix.rglob('*')) if p.is_file() or p.is_symlink()}
+    return {
+        str(p.relative_to(prefix)): os.readlink(p) if p.is_symlink() else p.read_bytes()
+        for p in sorted(prefix.rglob('*'))
+        if p.is_file() or p.is_symlink()
+    }
 
 
 @pytest.fixture(scope='module')
@@ -77,10 +88,11 @@ def ros2(prefix, *args):
     return run([prefix / 'bin' / 'ros2', *args], env=clean_env(AMENT_PREFIX_PATH=str(prefix)))
 
 
-
 def assert_ament_layout(prefix: Path, package: str) -> list:
-    """Assert ``prefix`` holds ``package`` as an ament prefix does (index marker, package.xml, config files,
-    an executable ``lib/<package>/<exe>`` per console script); returns those executables."""
+    """
+    Assert ``prefix`` holds ``package`` as an ament prefix does (index marker, package.xml, config
+    files, an executable ``lib/<package>/<exe>`` per console script); returns those executables.
+    """
     assert (prefix / INDEX / package).is_file()
     assert (prefix / 'share' / package / 'package.xml').is_file()
     for yaml in (SRC / package / 'config').glob('*.yaml'):
@@ -89,6 +101,7 @@ def assert_ament_layout(prefix: Path, package: str) -> list:
     for launcher in launchers:
         assert launcher.is_file() and os.access(launcher, os.X_OK), launcher
     return launchers
+
 
 def test_shim_covers_every_package():
     assert sorted(SHIM_PACKAGES) == PACKAGES
@@ -131,9 +144,13 @@ def test_shim_installs_fallback_only_without_real_ros2(tmp_path, no_ros2_path):
 
 def test_venv_resolves_without_ament_prefix_path():
     """The venv's .pth (installed by `make setup`) puts the venv on AMENT_PREFIX_PATH."""
-    code = "from ament_index_python import get_package_prefix; print(get_package_prefix('cyl_sim'))"
-    for cmd in ([sys.executable, '-c', code],
-                [sys.executable, '-m', 'cyl_venv.ros2_fallback', 'pkg', 'prefix', 'cyl_sim']):
+    code = (
+        "from ament_index_python import get_package_prefix; print(get_package_prefix('cyl_sim'))"
+    )
+    for cmd in (
+        [sys.executable, '-c', code],
+        [sys.executable, '-m', 'cyl_venv.ros2_fallback', 'pkg', 'prefix', 'cyl_sim'],
+    ):
         proc = run(cmd, env=clean_env())
         assert proc.returncode == 0, f'{proc.stderr}\n(has `make setup` run the shim on the venv?)'
         assert Path(proc.stdout.strip()).resolve() == Path(sys.prefix).resolve()
@@ -157,7 +174,9 @@ def test_fallback_errors_like_ros2run(shim_prefix):
 def test_fallback_pkg_verbs(shim_prefix):
     proc = ros2(shim_prefix, 'pkg', 'executables', 'cyl_control')
     assert proc.returncode == 0, proc.stderr
-    assert proc.stdout.splitlines() == [f'cyl_control {exe}' for exe in console_scripts('cyl_control')]
+    assert proc.stdout.splitlines() == [
+        f'cyl_control {exe}' for exe in console_scripts('cyl_control')
+    ]
     assert ros2(shim_prefix, 'pkg', 'prefix', 'cyl_sim').stdout.strip() == str(shim_prefix)
     assert set(PACKAGES) <= set(ros2(shim_prefix, 'pkg', 'list').stdout.split())
 
@@ -167,8 +186,13 @@ def demo_prefix(tmp_path):
     """A hand-made ament prefix with a package 'demo' holding shell executables."""
     (tmp_path / INDEX).mkdir(parents=True)
     (tmp_path / INDEX / 'demo').touch()
-    for rel, body in (('args', 'echo "$@"'), ('pid', 'echo $$'), ('a/twin', ''), ('b/twin', ''),
-                      ('.hidden/args', '')):
+    for rel, body in (
+        ('args', 'echo "$@"'),
+        ('pid', 'echo $$'),
+        ('a/twin', ''),
+        ('b/twin', ''),
+        ('.hidden/args', ''),
+    ):
         exe = tmp_path / 'lib' / 'demo' / rel
         exe.parent.mkdir(parents=True, exist_ok=True)
         exe.write_text(f'#!/bin/sh\n{body}\n')
@@ -178,8 +202,10 @@ def demo_prefix(tmp_path):
 
 def fallback(prefix, *args):
     """Run the fallback module with only ``prefix`` (and the venv) on AMENT_PREFIX_PATH."""
-    return run([sys.executable, '-m', 'cyl_venv.ros2_fallback', *args],
-               env=clean_env(AMENT_PREFIX_PATH=str(prefix)))
+    return run(
+        [sys.executable, '-m', 'cyl_venv.ros2_fallback', *args],
+        env=clean_env(AMENT_PREFIX_PATH=str(prefix)),
+    )
 
 
 def test_fallback_run_semantics(demo_prefix):
@@ -187,14 +213,20 @@ def test_fallback_run_semantics(demo_prefix):
     assert (proc.returncode, proc.stdout) == (0, '--ros-args -p x:=1\n')
     proc = fallback(demo_prefix, 'run', '--prefix', 'echo PREFIX', 'demo', 'args', '--help')
     assert proc.stdout == f'PREFIX {demo_prefix}/lib/demo/args --help\n'
-    with subprocess.Popen([sys.executable, '-m', 'cyl_venv.ros2_fallback', 'run', 'demo', 'pid'],
-                          stdout=subprocess.PIPE, text=True,
-                          env=clean_env(AMENT_PREFIX_PATH=str(demo_prefix))) as child:
+    with subprocess.Popen(
+        [sys.executable, '-m', 'cyl_venv.ros2_fallback', 'run', 'demo', 'pid'],
+        stdout=subprocess.PIPE,
+        text=True,
+        env=clean_env(AMENT_PREFIX_PATH=str(demo_prefix)),
+    ) as child:
         assert int(child.communicate(timeout=60)[0]) == child.pid  # exec'd, not a grandchild
     proc = fallback(demo_prefix, 'run', 'demo', 'twin')
     assert proc.returncode == 1
     assert proc.stderr.splitlines() == [
-        'Multiple executables found:', f'- {demo_prefix}/lib/demo/a/twin', f'- {demo_prefix}/lib/demo/b/twin']
+        'Multiple executables found:',
+        f'- {demo_prefix}/lib/demo/a/twin',
+        f'- {demo_prefix}/lib/demo/b/twin',
+    ]
 
 
 @pytest.fixture(scope='module')
@@ -202,10 +234,23 @@ def colcon_install(tmp_path_factory):
     """``colcon build`` of a copy of ros2_ws/src, shared by the colcon tests; returns install/."""
     ws = tmp_path_factory.mktemp('ws')
     shutil.copytree(SRC, ws / 'src', ignore=shutil.ignore_patterns('*.egg-info', '__pycache__'))
-    env = clean_env(PATH=f'{VENV_BIN}{os.pathsep}{os.environ["PATH"]}', COLCON_HOME=str(ws / 'colcon_home'))
+    env = clean_env(
+        PATH=f'{VENV_BIN}{os.pathsep}{os.environ["PATH"]}', COLCON_HOME=str(ws / 'colcon_home')
+    )
     env.pop('PYTHONPATH', None)
-    proc = run([VENV_BIN / 'colcon', 'build', '--base-paths', 'src',
-                '--event-handlers', 'console_cohesion+', 'desktop_notification-'], cwd=ws, env=env)
+    proc = run(
+        [
+            VENV_BIN / 'colcon',
+            'build',
+            '--base-paths',
+            'src',
+            '--event-handlers',
+            'console_cohesion+',
+            'desktop_notification-',
+        ],
+        cwd=ws,
+        env=env,
+    )
     assert proc.returncode == 0, proc.stdout + proc.stderr
     return ws / 'install'
 
@@ -220,7 +265,8 @@ def test_colcon_install_layout(colcon_install):
 def test_colcon_cyl_starts_from_sourced_install(colcon_install):
     cyl = colcon_install / 'cyl_control' / 'lib' / 'cyl_control' / 'cyl'
     where = "import importlib.util; print(importlib.util.find_spec('cyl_control.cli').origin)"
-    script = f'source "{colcon_install}/setup.bash" && "{cyl}" --help && "{sys.executable}" -c "{where}"'
+    script = (f'source "{colcon_install}/setup.bash" && "{cyl}" --help && "{sys.executable}" -c '
+              f'"{where}"')
     env = clean_env()
     env.pop('PYTHONPATH', None)
     proc = run(['bash', '-c', script], env=env)

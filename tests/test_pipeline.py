@@ -1,8 +1,9 @@
-"""Recorded runs end to end: graph + recorder -> bag -> analysis equals the offline engine; the paper job; CLI."""
-import json
+"""
+Recorded runs end to end: graph + recorder -> bag -> analysis
+equals the offline engine; the paper job; CLI.
+"""
 
-import numpy as np
-import pytest
+import json
 
 from cyl_control.cli import main
 from cyl_control.controllers import make_controller
@@ -10,10 +11,15 @@ from cyl_control.engine import run_offline
 from cyl_control.experiments import PAPER_SERIES, RunSpec
 from cyl_control.pipeline import run_spec_recorded
 from cyl_msgs_util.bag_reader import bag_info
+import numpy as np
+import pytest
 
 
-@pytest.mark.parametrize('spec', [RunSpec('sign', 'robust', 'paper', {'mode': 'sign'}),
-                                  RunSpec('fopid', 'fopid', 'paper', {})], ids=lambda s: s.name)
+@pytest.mark.parametrize(
+    'spec',
+    [RunSpec('sign', 'robust', 'paper', {'mode': 'sign'}), RunSpec('fopid', 'fopid', 'paper', {})],
+    ids=lambda s: s.name,
+)
 def test_analysis_of_a_recorded_run_equals_the_offline_engine(tmp_path, ros_domain, spec):
     record, row = run_spec_recorded(spec, tmp_path / 'bag', {'duration': 0.5})
     scenario, _ = spec.build({'duration': 0.5})
@@ -27,7 +33,8 @@ def test_analysis_of_a_recorded_run_equals_the_offline_engine(tmp_path, ros_doma
 
 
 def test_paper_job_writes_bags_figures_metrics_and_report(tmp_path, ros_domain, capfd):
-    # capfd, not capsys: rclpy's EventsExecutor enables faulthandler, which needs a real stderr file descriptor
+    # capfd, not capsys: rclpy's EventsExecutor enables faulthandler, which needs a real stderr
+    # file descriptor
     out = tmp_path / 'paper'
     assert main(['paper', '--duration', '0.3', '--out', str(out)]) == 0
     data = json.loads((out / 'metrics.json').read_text())
@@ -35,17 +42,23 @@ def test_paper_job_writes_bags_figures_metrics_and_report(tmp_path, ros_domain, 
     for run in data['runs']:
         assert (out / run['bag'] / 'metadata.yaml').is_file() and not run['bag'].startswith('/')
     figures = sorted(p.name for p in out.glob('fig*.png'))
-    assert len(figures) == 10 and figures[0].startswith('fig01_') and figures[-1].startswith('fig10_')
+    assert (
+        len(figures) == 10 and figures[0].startswith('fig01_') and figures[-1].startswith('fig10_')
+    )
     report = (out / 'report.md').read_text()
-    assert '## Comparison' in report and all(name in report for name in ('pid', 'fopid', 'adaptive_optimal'))
-    assert "adaptive_optimal" in capfd.readouterr().out
+    assert '## Comparison' in report and all(
+        name in report for name in ('pid', 'fopid', 'adaptive_optimal')
+    )
+    assert 'adaptive_optimal' in capfd.readouterr().out
 
     analysis = tmp_path / 'analysis'
     bags = [str(out / run['bag']) for run in data['runs'][-2:]]
     assert main(['analyze', *bags, '--out', str(analysis)]) == 0
     rows = json.loads((analysis / 'metrics.json').read_text())['runs']
-    for row, expected in zip(rows, data['runs'][-2:]):     # the bags say what each run was
-        assert {k: v for k, v in row.items() if k != 'bag'} == {k: v for k, v in expected.items() if k != 'bag'}
+    for row, expected in zip(rows, data['runs'][-2:]):  # the bags say what each run was
+        assert {k: v for k, v in row.items() if k != 'bag'} == {
+            k: v for k, v in expected.items() if k != 'bag'
+        }
     assert len(list(analysis.glob('*.png'))) == 6
 
 

@@ -1,8 +1,13 @@
-"""Recorder and player nodes: nothing lost, every compression, replay timing, signals, SIGKILL, bad output, disk full.
-
-Each test has its own DDS domain (``ros_domain``) and rclpy context; recorders under test run in process, or as
-``python -m cyl_msgs_util.recorder_node`` subprocesses where signals and exit statuses are the point.
 """
+Recorder and player nodes: nothing lost, every compression, replay timing, signals, SIGKILL, bad
+output, disk full.
+
+Each test has its own DDS domain (``ros_domain``) and rclpy context; recorders under test run in
+process, or as ``python -m cyl_msgs_util.recorder_node`` subprocesses where signals and exit
+statuses are the point.
+"""
+
+from contextlib import contextmanager
 import math
 import os
 import resource
@@ -13,36 +18,35 @@ import sys
 import threading
 import time
 import warnings
-from contextlib import contextmanager
 
+from conftest import assert_same_fields, wire_cdr
+from cyl_control.graph import isolated_context
+from cyl_msgs_util import qos
+from cyl_msgs_util.bag_reader import bag_info, read_bag, read_messages, TruncatedBagWarning
+from cyl_msgs_util.bag_writer import BagWriter
+from cyl_msgs_util.conversions import clock_msg, desired_window_msg, joint_state_msg, stamp_to_ns
+from cyl_msgs_util.node_support import ConfigurationError
+from cyl_msgs_util.player_node import PlayerNode, replay, START_DELAY
+from cyl_msgs_util.recorder_node import DEFAULT_TOPICS, RecorderNode
+from mcap.reader import make_reader
 import numpy as np
 import pytest
-import yaml
-from mcap.reader import make_reader
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from rosbags.rosbag2 import Reader as RosbagsReader
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import get_typestore, Stores
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory
+import yaml
 
-from conftest import assert_same_fields, wire_cdr
-from cyl_control.graph import isolated_context
-from cyl_msgs_util import qos
-from cyl_msgs_util.bag_reader import TruncatedBagWarning, bag_info, read_bag, read_messages
-from cyl_msgs_util.bag_writer import BagWriter
-from cyl_msgs_util.conversions import clock_msg, desired_window_msg, joint_state_msg, stamp_to_ns
-from cyl_msgs_util.node_support import ConfigurationError
-from cyl_msgs_util.player_node import START_DELAY, PlayerNode, replay
-from cyl_msgs_util.recorder_node import DEFAULT_TOPICS, RecorderNode
 
-PERIOD_NS = 1_000_000       # simulated time between the test's samples [ns]
-TIMEOUT = 20.0              # s of wall time for anything awaited
+PERIOD_NS = 1_000_000  # simulated time between the test's samples [ns]
+TIMEOUT = 20.0  # s of wall time for anything awaited
 
 
 class Graph:
@@ -54,8 +58,13 @@ class Graph:
         self.nodes = []
 
     def add(self, node_class, *args, **parameters):
-        node = node_class(*args, context=self.context,
-                          parameter_overrides=[Parameter(name, value=value) for name, value in parameters.items()])
+        node = node_class(
+            *args,
+            context=self.context,
+            parameter_overrides=[
+                Parameter(name, value=value) for name, value in parameters.items()
+            ],
+        )
         self.nodes.append(node)
         self.executor.add_node(node)
         return node
@@ -73,12 +82,16 @@ class Graph:
 
     @contextmanager
     def spinning(self):
-        """Spin in a background thread for the duration of the block (the test thread publishes meanwhile)."""
+        """
+        Spin in a background thread for the duration of the
+        block (the test thread publishes meanwhile).
+        """
         stop = threading.Event()
 
         def spin():
             while not stop.is_set():
                 self.executor.spin_once(timeout_sec=0.01)
+
         thread = threading.Thread(target=spin)
         thread.start()
         try:
@@ -90,7 +103,7 @@ class Graph:
 
 @pytest.fixture(autouse=True)
 def ros_log_dir(tmp_path, monkeypatch):
-    """rcl log files of this test's processes go to its temporary directory."""
+    """Send the rcl log files of this test's processes to its temporary directory."""
     monkeypatch.setenv('ROS_LOG_DIR', str(tmp_path / 'log'))
 
 
@@ -108,25 +121,40 @@ def graph(ros_domain):
 
 def state(k: int) -> JointState:
     """Sample k of the test's joint states, stamped k ms, every field varying with k."""
-    return joint_state_msg(k * PERIOD_NS, position=[math.sin(k), 0.3 + 1e-6 * k, 0.5],
-                           velocity=[math.cos(k), -0.1, 1e-3 * k], effort=[0.1 * k, -2.5, 1e-300])
+    return joint_state_msg(
+        k * PERIOD_NS,
+        position=[math.sin(k), 0.3 + 1e-6 * k, 0.5],
+        velocity=[math.cos(k), -0.1, 1e-3 * k],
+        effort=[0.1 * k, -2.5, 1e-300],
+    )
 
 
 class Source:
-    """The test's publishers of /joint_states and /clock, with the workbench's QoS.
+    """
+    The test's publishers of /joint_states and /clock, with the workbench's QoS.
 
-    ``history``: publisher history depth [messages] for subscribers in another process. Reliable delivery can
-    only repair what the publisher still holds: beyond that many samples, a recorder process descheduled at full
-    speed, or one still matching the publisher when publishing starts, loses samples (a 100-deep history lost
-    blocks of hundreds at 4000 samples/s on a busy machine).
+    ``history``: publisher history depth [messages] for subscribers in another process. Reliable
+    delivery can only repair what the publisher still holds: beyond that many samples, a recorder
+    process descheduled at full speed, or one still matching the publisher when publishing starts,
+    loses samples (a 100-deep history lost blocks of hundreds at 4000 samples/s on a busy machine).
     """
 
     def __init__(self, context, history=None):
         def profile(workbench):
-            return workbench if history is None else QoSProfile(
-                depth=history, reliability=workbench.reliability, durability=workbench.durability)
+            return (
+                workbench
+                if history is None
+                else QoSProfile(
+                    depth=history,
+                    reliability=workbench.reliability,
+                    durability=workbench.durability,
+                )
+            )
+
         self.node = Node('source', context=context)
-        self.states = self.node.create_publisher(JointState, qos.JOINT_STATES, profile(qos.CONTROL_QOS))
+        self.states = self.node.create_publisher(
+            JointState, qos.JOINT_STATES, profile(qos.CONTROL_QOS)
+        )
         self.clock = self.node.create_publisher(Clock, qos.CLOCK, profile(qos.CLOCK_QOS))
         self.sent = 0
 
@@ -140,7 +168,10 @@ class Source:
             time.sleep(0.01)
 
     def publish(self, count: int, interval: float = 0.0) -> None:
-        """Publish the next ``count`` samples (state and clock), ``interval`` s apart (0: full speed)."""
+        """
+        Publish the next ``count`` samples (state and clock),
+        ``interval`` s apart (0: full speed).
+        """
         for k in range(self.sent, self.sent + count):
             self.states.publish(state(k))
             self.clock.publish(clock_msg(k * PERIOD_NS))
@@ -158,8 +189,10 @@ def record(graph, output, count, interval=0.0, **parameters) -> RecorderNode:
     with graph.spinning():
         source.publish(count, interval)
         deadline = time.monotonic() + TIMEOUT
-        while (min(recorder.counts[qos.JOINT_STATES], recorder.counts[qos.CLOCK]) < count
-               and time.monotonic() < deadline):
+        while (
+            min(recorder.counts[qos.JOINT_STATES], recorder.counts[qos.CLOCK]) < count
+            and time.monotonic() < deadline
+        ):
             time.sleep(0.01)
     recorder.close()
     return recorder
@@ -167,8 +200,10 @@ def record(graph, output, count, interval=0.0, **parameters) -> RecorderNode:
 
 def stamps(bag, topic):
     """Header (or clock) stamps [ns] of ``topic``'s messages in ``bag``, in order."""
-    return [stamp_to_ns(message.clock if topic == qos.CLOCK else message.header.stamp)
-            for _, message, _ in read_messages(bag, [topic])]
+    return [
+        stamp_to_ns(message.clock if topic == qos.CLOCK else message.header.stamp)
+        for _, message, _ in read_messages(bag, [topic])
+    ]
 
 
 def assert_same_messages(expected, decoded):
@@ -180,35 +215,48 @@ def assert_same_messages(expected, decoded):
 
 def metadata_counts(bag):
     metadata = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
-    return {entry['topic_metadata']['name']: entry['message_count'] for entry in metadata['topics_with_message_count']}
+    return {
+        entry['topic_metadata']['name']: entry['message_count']
+        for entry in metadata['topics_with_message_count']
+    }
 
 
 def window(k: int) -> JointTrajectory:
     """/desired window k: 3 + k % 4 points, the first stamped k ms."""
-    return desired_window_msg(k * PERIOD_NS, PERIOD_NS, [(np.full(3, 0.1 * k), np.arange(3.0), np.ones(3) * i)
-                                                        for i in range(3 + k % 4)])
+    return desired_window_msg(
+        k * PERIOD_NS,
+        PERIOD_NS,
+        [(np.full(3, 0.1 * k), np.arange(3.0), np.ones(3) * i) for i in range(3 + k % 4)],
+    )
 
 
 def test_recorder_loses_nothing_at_full_speed(graph, tmp_path):
     count, windows = 3000, 20
     before_ns = time.time_ns()
-    desired = graph.add(Node, 'trajectory').create_publisher(JointTrajectory, qos.DESIRED, qos.DESIRED_QOS)
-    for k in range(windows):    # before the recorder exists: transient local keeps the last 4 for it
+    desired = graph.add(Node, 'trajectory').create_publisher(
+        JointTrajectory, qos.DESIRED, qos.DESIRED_QOS
+    )
+    for k in range(windows):  # before the recorder exists: transient local keeps the last 4 for it
         desired.publish(window(k))
     recorder = record(graph, tmp_path / 'bag', count)
     after_ns = time.time_ns()
-    assert recorder.counts == {qos.JOINT_STATES: count, qos.DESIRED: 4, qos.JOINT_COMMANDS: 0, qos.CLOCK: count}
+    assert recorder.counts == {
+        qos.JOINT_STATES: count,
+        qos.DESIRED: 4,
+        qos.JOINT_COMMANDS: 0,
+        qos.CLOCK: count,
+    }
 
     recorded = {topic: [] for topic in DEFAULT_TOPICS}
     for topic, message, log_time_ns in read_messages(tmp_path / 'bag'):
         recorded[topic].append(message)
-        assert before_ns <= log_time_ns <= after_ns           # receive time on the system clock
+        assert before_ns <= log_time_ns <= after_ns  # receive time on the system clock
     assert_same_messages([state(k) for k in range(count)], recorded[qos.JOINT_STATES])
     assert_same_messages([clock_msg(k * PERIOD_NS) for k in range(count)], recorded[qos.CLOCK])
     assert_same_messages([window(k) for k in range(windows - 4, windows)], recorded[qos.DESIRED])
 
-    # The stored bytes are exact CDR payloads: rosbags' deserialize_cdr accepts no trailing bytes, which
-    # serialize_message leaves in a JointTrajectory (12 per point).
+    # The stored bytes are exact CDR payloads: rosbags' deserialize_cdr accepts no trailing bytes,
+    # which serialize_message leaves in a JointTrajectory (12 per point).
     (desired_raw, *_) = [message.raw for message in read_bag(tmp_path / 'bag', [qos.DESIRED])]
     assert len(desired_raw) < len(serialize_message(window(windows - 4)))
     typestore = get_typestore(Stores.ROS2_JAZZY)
@@ -216,23 +264,40 @@ def test_recorder_loses_nothing_at_full_speed(graph, tmp_path):
         decoded = {topic: [] for topic in DEFAULT_TOPICS}
         for connection, _, raw in reader.messages():
             decoded[connection.topic].append(typestore.deserialize_cdr(raw, connection.msgtype))
-    for k, (want, got) in enumerate(zip(recorded[qos.JOINT_STATES], decoded[qos.JOINT_STATES], strict=True)):
-        assert (got.header.stamp.sec, got.header.stamp.nanosec) == (want.header.stamp.sec, want.header.stamp.nanosec)
+    for k, (want, got) in enumerate(
+        zip(recorded[qos.JOINT_STATES], decoded[qos.JOINT_STATES], strict=True)
+    ):
+        assert (got.header.stamp.sec, got.header.stamp.nanosec) == (
+            want.header.stamp.sec,
+            want.header.stamp.nanosec,
+        )
         assert got.name == list(want.name)
         assert [got.position.tolist(), got.velocity.tolist(), got.effort.tolist()] == [
-            want.position.tolist(), want.velocity.tolist(), want.effort.tolist()], k
-    assert [stamp_to_ns(message.clock) for message in decoded[qos.CLOCK]] == [k * PERIOD_NS for k in range(count)]
+            want.position.tolist(),
+            want.velocity.tolist(),
+            want.effort.tolist(),
+        ], k
+    assert [stamp_to_ns(message.clock) for message in decoded[qos.CLOCK]] == [
+        k * PERIOD_NS for k in range(count)
+    ]
     for want, got in zip(recorded[qos.DESIRED], decoded[qos.DESIRED], strict=True):
-        assert [point.positions.tolist() for point in got.points] == [list(point.positions) for point in want.points]
+        assert [point.positions.tolist() for point in got.points] == [
+            list(point.positions) for point in want.points
+        ]
 
 
 @pytest.mark.parametrize('compression', ['zstd', 'lz4', 'none'])
-def test_every_compression_gives_a_readable_bag_with_matching_metadata(graph, tmp_path, compression):
+def test_every_compression_gives_a_readable_bag_with_matching_metadata(
+    graph, tmp_path, compression
+):
     count = 500
     recorder = record(graph, tmp_path / 'bag', count, compression=compression, chunk_size=8 * 1024)
     counts = metadata_counts(tmp_path / 'bag')
     assert counts == recorder.counts
-    assert counts == {topic: entry['message_count'] for topic, entry in bag_info(tmp_path / 'bag')['topics'].items()}
+    assert counts == {
+        topic: entry['message_count']
+        for topic, entry in bag_info(tmp_path / 'bag')['topics'].items()
+    }
     assert counts[qos.JOINT_STATES] == counts[qos.CLOCK] == count
     with RosbagsReader(tmp_path / 'bag') as reader:
         assert reader.message_count == 2 * count
@@ -240,7 +305,9 @@ def test_every_compression_gives_a_readable_bag_with_matching_metadata(graph, tm
     with open(tmp_path / 'bag' / 'bag_0.mcap', 'rb') as stream:
         chunks = make_reader(stream).get_summary().chunk_indexes
     assert len(chunks) > 1
-    assert {chunk.compression for chunk in chunks} == {'' if compression == 'none' else compression}
+    assert {chunk.compression for chunk in chunks} == {
+        '' if compression == 'none' else compression
+    }
 
 
 def test_player_republishes_every_message_in_order_with_its_timing_and_stamps(graph, tmp_path):
@@ -251,39 +318,58 @@ def test_player_republishes_every_message_in_order_with_its_timing_and_stamps(gr
 
     received = []
     listener = graph.add(Node, 'listener', use_sim_time=True)
-    for msg_type, topic, profile in ((JointState, qos.JOINT_STATES, qos.CONTROL_QOS),
-                                     (Clock, qos.CLOCK, qos.CLOCK_QOS)):
-        listener.create_subscription(msg_type, topic, lambda message, topic=topic: received.append(
-            (topic, message, time.monotonic_ns())), profile)
+    for msg_type, topic, profile in (
+        (JointState, qos.JOINT_STATES, qos.CONTROL_QOS),
+        (Clock, qos.CLOCK, qos.CLOCK_QOS),
+    ):
+        listener.create_subscription(
+            msg_type,
+            topic,
+            lambda message, topic=topic: received.append((topic, message, time.monotonic_ns())),
+            profile,
+        )
     player = graph.add(PlayerNode, bag=str(tmp_path / 'bag'), rate=rate, start_delay=0.1)
     graph.spin_until(player.finished.done)
     graph.spin_until(lambda: len(received) == len(stored), timeout=2.0)
 
-    assert player.counts == {qos.JOINT_STATES: count, qos.DESIRED: 0, qos.JOINT_COMMANDS: 0, qos.CLOCK: count}
+    assert player.counts == {
+        qos.JOINT_STATES: count,
+        qos.DESIRED: 0,
+        qos.JOINT_COMMANDS: 0,
+        qos.CLOCK: count,
+    }
     assert [topic for topic, _, _ in received] == [topic for topic, _ in stored]
-    assert [stamp_to_ns(message.header.stamp) for topic, message, _ in received if topic == qos.JOINT_STATES] == [
-        k * PERIOD_NS for k in range(count)]
-    # Wall time from the first message: the recorded one divided by rate (about 100 ms to the last), within the
-    # 1 ms player tick and scheduling delays.
+    assert [
+        stamp_to_ns(message.header.stamp)
+        for topic, message, _ in received
+        if topic == qos.JOINT_STATES
+    ] == [k * PERIOD_NS for k in range(count)]
+    # Wall time from the first message: the recorded one divided by rate (about 100 ms to the
+    # last), within the 1 ms player tick and scheduling delays.
     for index in (len(stored) // 2, -1):
         replayed_ns = received[index][2] - received[0][2]
         assert abs(replayed_ns - (stored[index][1] - stored[0][1]) / rate) < 15e6
-    # A node on simulation time follows the bag's /clock (its time source has a subscription of its own).
-    graph.spin_until(lambda: listener.get_clock().now().nanoseconds == (count - 1) * PERIOD_NS, timeout=1.0)
+    # A node on simulation time follows the bag's /clock (its time source has a subscription of its
+    # own).
+    graph.spin_until(
+        lambda: listener.get_clock().now().nanoseconds == (count - 1) * PERIOD_NS, timeout=1.0
+    )
 
 
 def test_replay_publishes_the_selected_topics_once(graph, tmp_path):
     with BagWriter(tmp_path / 'bag', compression='none') as writer:
         writer.add_topic(qos.CLOCK, 'rosgraph_msgs/msg/Clock')
         writer.add_topic(qos.JOINT_STATES, 'sensor_msgs/msg/JointState')
-        for k in range(100):     # 1 s at 100 Hz of log time
+        for k in range(100):  # 1 s at 100 Hz of log time
             log_time_ns = 1_700_000_000_000_000_000 + k * 10_000_000
             writer.write(qos.CLOCK, wire_cdr(clock_msg(k * PERIOD_NS)), log_time_ns)
             writer.write(qos.JOINT_STATES, wire_cdr(state(k)), log_time_ns)
     received = {qos.CLOCK: [], qos.JOINT_STATES: []}
     listener = graph.add(Node, 'listener')
     listener.create_subscription(Clock, qos.CLOCK, received[qos.CLOCK].append, qos.CLOCK_QOS)
-    listener.create_subscription(JointState, qos.JOINT_STATES, received[qos.JOINT_STATES].append, qos.CONTROL_QOS)
+    listener.create_subscription(
+        JointState, qos.JOINT_STATES, received[qos.JOINT_STATES].append, qos.CONTROL_QOS
+    )
     rate = 5.0
     with graph.spinning():
         started = time.monotonic()
@@ -291,9 +377,11 @@ def test_replay_publishes_the_selected_topics_once(graph, tmp_path):
         elapsed = time.monotonic() - started
         time.sleep(0.05)
     assert counts == {qos.CLOCK: 100}
-    assert [stamp_to_ns(message.clock) for message in received[qos.CLOCK]] == [k * PERIOD_NS for k in range(100)]
+    assert [stamp_to_ns(message.clock) for message in received[qos.CLOCK]] == [
+        k * PERIOD_NS for k in range(100)
+    ]
     assert received[qos.JOINT_STATES] == []
-    expected = START_DELAY + 0.99 / rate        # 0.99 s of log time from the first message to the last
+    expected = START_DELAY + 0.99 / rate  # 0.99 s of log time from the first message to the last
     assert expected - 0.01 < elapsed < expected + 0.5
 
 
@@ -302,7 +390,9 @@ def test_other_topics_are_recorded_once_discovered_with_the_offered_qos(graph, t
     talker = graph.add(Node, 'talker')
     best_effort = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT)
     publisher = talker.create_publisher(String, '/chatter', best_effort)
-    graph.spin_until(lambda: publisher.get_subscription_count() > 0)      # best effort matches best effort
+    graph.spin_until(
+        lambda: publisher.get_subscription_count() > 0
+    )  # best effort matches best effort
     with graph.spinning():
         for k in range(50):
             publisher.publish(String(data=f'message {k}'))
@@ -313,23 +403,45 @@ def test_other_topics_are_recorded_once_discovered_with_the_offered_qos(graph, t
     recorder.close()
     assert recorder.counts == {qos.CLOCK: 0, '/chatter': 50}
     assert [message.data for _, message, _ in read_messages(tmp_path / 'bag', ['/chatter'])] == [
-        f'message {k}' for k in range(50)]
+        f'message {k}' for k in range(50)
+    ]
     with open(tmp_path / 'bag' / 'bag_0.mcap', 'rb') as stream:
-        channels = {channel.topic: channel for channel in make_reader(stream).get_summary().channels.values()}
+        channels = {
+            channel.topic: channel
+            for channel in make_reader(stream).get_summary().channels.values()
+        }
     (offered,) = yaml.safe_load(channels['/chatter'].metadata['offered_qos_profiles'])
     assert (offered['reliability'], offered['durability']) == ('best_effort', 'volatile')
 
 
 def start_recorder(output, *arguments, **popen_options):
-    """A recorder executable (``python -m``) on ROS_DOMAIN_ID, output and log merged into its stdout."""
+    """
+    A recorder executable (``python -m``) on ROS_DOMAIN_ID,
+    output and log merged into its stdout.
+    """
     return subprocess.Popen(
-        [sys.executable, '-m', 'cyl_msgs_util.recorder_node', '--ros-args', '-p', f'output:={output}', *arguments],
-        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, **popen_options)
+        [
+            sys.executable,
+            '-m',
+            'cyl_msgs_util.recorder_node',
+            '--ros-args',
+            '-p',
+            f'output:={output}',
+            *arguments,
+        ],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        **popen_options,
+    )
 
 
 @contextmanager
 def recorder_process(output, *arguments, **popen_options):
-    """A started recorder process and a Source in this process that it has matched; the process ends after."""
+    """
+    A started recorder process and a Source in this process
+    that it has matched; the process ends after.
+    """
     process = start_recorder(output, *arguments, **popen_options)
     try:
         with isolated_context(int(os.environ['ROS_DOMAIN_ID'])) as context:
@@ -344,9 +456,11 @@ def recorder_process(output, *arguments, **popen_options):
 
 
 def wait_for_chunks(bag, messages: int) -> int:
-    """Wait until a running recorder's complete chunks hold ``messages``; return how many they hold.
+    """
+    Wait until a running recorder's complete chunks hold ``messages``; return how many they hold.
 
-    Samples the recorder missed while matching the publisher are resent on its next heartbeat (up to seconds).
+    Samples the recorder missed while matching the publisher are resent on its next heartbeat (up
+    to seconds).
     """
     deadline = time.monotonic() + TIMEOUT
     while True:
@@ -354,7 +468,9 @@ def wait_for_chunks(bag, messages: int) -> int:
             warnings.simplefilter('ignore', TruncatedBagWarning)
             try:
                 stored = sum(1 for _ in read_bag(bag))
-            except struct.error:    # read_bag's recovery fails on a record cut short: a write seen half done
+            except (
+                struct.error
+            ):  # read_bag's recovery fails on a record cut short: a write seen half done
                 stored = 0
         if stored >= messages or time.monotonic() > deadline:
             return stored
@@ -362,11 +478,16 @@ def wait_for_chunks(bag, messages: int) -> int:
 
 
 def assert_gap_free_prefix(bag, sent):
-    """Each topic's recorded stamps are the first n of the ``sent`` samples, n > 0; return the messages stored."""
+    """
+    Each topic's recorded stamps are the first n of the ``sent``
+    samples, n > 0; return the messages stored.
+    """
     total = 0
     for topic in (qos.JOINT_STATES, qos.CLOCK):
         recorded = stamps(bag, topic)
-        assert 0 < len(recorded) <= sent and recorded == [k * PERIOD_NS for k in range(len(recorded))], topic
+        assert 0 < len(recorded) <= sent and recorded == [
+            k * PERIOD_NS for k in range(len(recorded))
+        ], topic
         total += len(recorded)
     return total
 
@@ -380,12 +501,14 @@ def test_signal_finalises_the_bag_and_exits_0(ros_domain, tmp_path, signum):
         publishing = threading.Thread(target=source.publish, args=(300, 0.001))
         publishing.start()
         time.sleep(0.1)
-        process.send_signal(signum)         # while the source publishes
+        process.send_signal(signum)  # while the source publishes
         output, _ = process.communicate(timeout=TIMEOUT)
         publishing.join()
     assert process.returncode == 0, output
     with warnings.catch_warnings():
-        warnings.simplefilter('error', TruncatedBagWarning)     # complete MCAP file: summary and footer
+        warnings.simplefilter(
+            'error', TruncatedBagWarning
+        )  # complete MCAP file: summary and footer
         counts = metadata_counts(bag)
         total = assert_gap_free_prefix(bag, source.sent)
     assert sum(counts.values()) == total == bag_info(bag)['message_count'] >= stored
@@ -395,7 +518,10 @@ def test_signal_finalises_the_bag_and_exits_0(ros_domain, tmp_path, signum):
 
 def test_sigkill_leaves_the_bag_readable_up_to_its_last_complete_chunk(ros_domain, tmp_path):
     bag, count, chunk_size = tmp_path / 'bag', 1000, 4096
-    with recorder_process(bag, '-p', 'compression:=lz4', '-p', f'chunk_size:={chunk_size}') as (process, source):
+    with recorder_process(bag, '-p', 'compression:=lz4', '-p', f'chunk_size:={chunk_size}') as (
+        process,
+        source,
+    ):
         source.publish(count)
         stored = wait_for_chunks(bag, 2 * count - chunk_size // 40)
         process.send_signal(signal.SIGKILL)
@@ -403,7 +529,8 @@ def test_sigkill_leaves_the_bag_readable_up_to_its_last_complete_chunk(ros_domai
     assert not (bag / 'metadata.yaml').exists()
     with pytest.warns(TruncatedBagWarning, match='truncated'):
         total = assert_gap_free_prefix(bag, count)
-    # Only the open chunk is lost: 4 KiB of records, each more than 40 bytes (MCAP Message header 31 bytes).
+    # Only the open chunk is lost: 4 KiB of records, each more than 40 bytes (MCAP Message header
+    # 31 bytes).
     assert total >= stored >= 2 * count - chunk_size // 40
 
 
@@ -420,18 +547,22 @@ def test_unwritable_output_exits_2_with_one_line_naming_it(ros_domain, tmp_path)
 def test_non_empty_output_directory_is_a_configuration_error(graph, tmp_path):
     (tmp_path / 'bag').mkdir()
     (tmp_path / 'bag' / 'metadata.yaml').write_text('old bag')
-    with pytest.raises(ConfigurationError, match=f"output.*{tmp_path / 'bag'}.*not empty"):
+    with pytest.raises(ConfigurationError, match=f'output.*{tmp_path / "bag"}.*not empty'):
         graph.add(RecorderNode, output=str(tmp_path / 'bag'))
 
 
 def test_write_error_is_logged_and_ends_the_recorder_with_status_1(ros_domain, tmp_path):
-    limit = 1024 * 1024     # bytes per file the recorder may write (RLIMIT_FSIZE; Python ignores SIGXFSZ)
+    limit = (
+        1024 * 1024
+    )  # bytes per file the recorder may write (RLIMIT_FSIZE; Python ignores SIGXFSZ)
     bag = tmp_path / 'bag'
 
     def limit_file_size():
         resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
-    with recorder_process(bag, '-p', 'compression:=none', '-p', 'chunk_size:=65536',
-                          preexec_fn=limit_file_size) as (process, source):
+
+    with recorder_process(
+        bag, '-p', 'compression:=none', '-p', 'chunk_size:=65536', preexec_fn=limit_file_size
+    ) as (process, source):
         while process.poll() is None and source.sent < 100_000:
             source.publish(1000)
         output, _ = process.communicate(timeout=TIMEOUT)

@@ -1,22 +1,25 @@
-"""Fault injection through the nodes: bounds, a silent controller, bad states, a killed controller — each with its
-exact effect (the stepping policy's own cases, ROS-free, are in test_stepping)."""
+"""
+Fault injection through the nodes: bounds, a silent controller, bad states, a killed controller —
+each with its exact effect (the stepping policy's own cases, ROS-free, are in test_stepping).
+"""
+
 import signal
 import subprocess
 import time
 
-import numpy as np
-import pytest
-import rclpy
-from diagnostic_msgs.msg import DiagnosticArray
-from rclpy.parameter import Parameter
-from sensor_msgs.msg import JointState
-
-from conftest import VENV_BIN, NodeProcess
+from conftest import NodeProcess, VENV_BIN
 from cyl_control.controller_node import ControllerNode
 from cyl_control.graph import isolated_context
 from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import joint_state_msg, ns_to_time
 from cyl_sim.plant_node import PlantNode
+from diagnostic_msgs.msg import DiagnosticArray
+import numpy as np
+import pytest
+import rclpy
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+
 
 NAMES = ['joint1', 'joint2', 'joint3']
 
@@ -28,8 +31,11 @@ def context(ros_domain):
 
 
 def plant_node(context, **parameters):
-    node = PlantNode(context=context, parameter_overrides=[Parameter('autostart', value=False)] +
-                     [Parameter(k, value=v) for k, v in parameters.items()])
+    node = PlantNode(
+        context=context,
+        parameter_overrides=[Parameter('autostart', value=False)]
+        + [Parameter(k, value=v) for k, v in parameters.items()],
+    )
     node.start()
     return node
 
@@ -46,26 +52,48 @@ def test_leaving_the_workspace_ends_the_run_with_the_last_state(context):
     node.state_publisher.publish = published.append
     while not node.finished.done() and node.plant.tick < 5000:
         node.on_command(command(node.plant.time_ns, [0.0, 200.0, 11.77]))
-    assert node.finished.done() and node.finished.result() == 1 and 'radial q2' in node.failure and 'left [0.29, 0.31]' in node.failure
-    assert published[-1].header.stamp.sec * 10 ** 9 + published[-1].header.stamp.nanosec == node.plant.time_ns
+    assert (
+        node.finished.done()
+        and node.finished.result() == 1
+        and 'radial q2' in node.failure
+        and 'left [0.29, 0.31]' in node.failure
+    )
+    assert (
+        published[-1].header.stamp.sec * 10**9 + published[-1].header.stamp.nanosec
+        == node.plant.time_ns
+    )
     assert published[-1].position[1] > 0.31
     tick = node.plant.tick
     node.on_command(command(node.plant.time_ns, [0.0, 0.0, 0.0]))
-    assert node.plant.tick == tick                      # nothing is integrated after the stop
+    assert node.plant.tick == tick  # nothing is integrated after the stop
     node.destroy_node()
 
 
 def test_a_controller_that_never_answers_stops_the_lockstep_plant_with_status_1(ros_domain):
     started = time.monotonic()
-    result = subprocess.run([str(VENV_BIN / 'ros2'), 'run', 'cyl_sim', 'plant', '--ros-args', '-p',
-                             'lockstep_timeout:=1.0', '-p', 'wait_for_subscribers:=0'],
-                            capture_output=True, text=True, timeout=60)
+    result = subprocess.run(
+        [
+            str(VENV_BIN / 'ros2'),
+            'run',
+            'cyl_sim',
+            'plant',
+            '--ros-args',
+            '-p',
+            'lockstep_timeout:=1.0',
+            '-p',
+            'wait_for_subscribers:=0',
+        ],
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert result.returncode == 1
     assert 'no command answered the state at t = 0 s within 1 s' in result.stderr + result.stdout
     assert time.monotonic() - started < 30
 
 
 class Spy:
+
     def __init__(self):
         self.messages = []
 
@@ -80,7 +108,7 @@ def test_controller_refuses_bad_states_and_missing_desired_with_a_diagnostic(con
     bad_names = joint_state_msg(0, [0.1, 0.3, 0.2], [0, 0, 0])
     bad_names.name = ['a', 'b', 'c']
     node.on_state(bad_names)
-    node.on_state(joint_state_msg(0, [0.1, 0.3, 0.2], [0, 0, 0]))     # no desired received yet
+    node.on_state(joint_state_msg(0, [0.1, 0.3, 0.2], [0, 0, 0]))  # no desired received yet
     assert node.publisher.messages == []
     texts = [array.status[0].message for array in node.diagnostics.publisher.messages]
     assert len(texts) == 3 and 'must be 3 finite numbers' in texts[0] and 'joint names' in texts[1]
@@ -91,32 +119,40 @@ def test_controller_refuses_bad_states_and_missing_desired_with_a_diagnostic(con
 
 def test_controller_uses_a_recent_desired_but_not_an_old_one(context):
     from cyl_msgs_util.conversions import desired_window_msg
+
     node = ControllerNode('pid', context=context)
     node.publisher, node.diagnostics.publisher = Spy(), Spy()
     sample = node.scenario.trajectory.sample
     node.on_desired(desired_window_msg(0, 1_000_000, [sample(0.0)]))
-    node.on_state(joint_state_msg(5_000_000, [0.1, 0.3, 0.2], [0, 0, 0]))    # 5 ms after the desired: used
-    node.on_state(joint_state_msg(50_000_000, [0.1, 0.3, 0.2], [0, 0, 0]))   # 50 ms: too old
+    node.on_state(
+        joint_state_msg(5_000_000, [0.1, 0.3, 0.2], [0, 0, 0])
+    )  # 5 ms after the desired: used
+    node.on_state(joint_state_msg(50_000_000, [0.1, 0.3, 0.2], [0, 0, 0]))  # 50 ms: too old
     assert len(node.publisher.messages) == 1 and len(node.diagnostics.publisher.messages) == 1
     node.destroy_node()
 
 
 def stamp_ns(msg):
-    return msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
+    return msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
 
 
-def test_watchdog_acts_within_its_timeout_when_the_controller_is_killed_and_tracking_resumes(tmp_path, ros_domain):
+def test_watchdog_acts_within_its_timeout_when_the_controller_is_killed_and_tracking_resumes(
+    tmp_path, ros_domain
+):
     params = tmp_path / 'params.yaml'
     params.write_text('/**:\n  ros__parameters:\n    duration: 8.0\n')
     args = ['--ros-args', '--params-file', str(params)]
-    processes = [NodeProcess(tmp_path, 'cyl_sim', 'trajectory', *args),
-                 NodeProcess(tmp_path, 'cyl_control', 'robust_controller', *args)]
+    processes = [
+        NodeProcess(tmp_path, 'cyl_sim', 'trajectory', *args),
+        NodeProcess(tmp_path, 'cyl_control', 'robust_controller', *args),
+    ]
     states, commands, diagnostics = [], [], []
     try:
         with isolated_context(ros_domain) as context:
             node = rclpy.create_node('observer', context=context)
-            command_subscription = node.create_subscription(JointState, qos.JOINT_COMMANDS, commands.append,
-                                                            qos.CONTROL_QOS)
+            command_subscription = node.create_subscription(
+                JointState, qos.JOINT_COMMANDS, commands.append, qos.CONTROL_QOS
+            )
             node.create_subscription(JointState, qos.JOINT_STATES, states.append, qos.CONTROL_QOS)
             node.create_subscription(DiagnosticArray, qos.DIAGNOSTICS, diagnostics.append, 100)
             executor = rclpy.executors.SingleThreadedExecutor(context=context)
@@ -125,14 +161,29 @@ def test_watchdog_acts_within_its_timeout_when_the_controller_is_killed_and_trac
             def spin_until(condition, timeout=30.0):
                 deadline = time.monotonic() + timeout
                 while not condition():
-                    assert time.monotonic() < deadline, ''.join(process.output() for process in processes)
+                    assert time.monotonic() < deadline, ''.join(
+                        process.output() for process in processes
+                    )
                     executor.spin_once(timeout_sec=0.01)
 
             spin_until(lambda: command_subscription.get_publisher_count() > 0)
             # wide workspace box: the run must survive the outage under zero torque
-            plant = NodeProcess(tmp_path, 'cyl_sim', 'plant', *args, '-p', 'mode:=free_running',
-                                '-p', 'wait_for_subscribers:=2', '-p', 'command_timeout:=0.05',
-                                '-p', 'radial_range:=[-50.0, 50.0]', '-p', 'vertical_range:=[-50.0, 50.0]')
+            plant = NodeProcess(
+                tmp_path,
+                'cyl_sim',
+                'plant',
+                *args,
+                '-p',
+                'mode:=free_running',
+                '-p',
+                'wait_for_subscribers:=2',
+                '-p',
+                'command_timeout:=0.05',
+                '-p',
+                'radial_range:=[-50.0, 50.0]',
+                '-p',
+                'vertical_range:=[-50.0, 50.0]',
+            )
             processes.append(plant)
             spin_until(lambda: states and stamp_ns(states[-1]) >= 1_500_000_000)
             processes[1].process.send_signal(signal.SIGKILL)
@@ -140,9 +191,14 @@ def test_watchdog_acts_within_its_timeout_when_the_controller_is_killed_and_trac
             killed_ns = stamp_ns(states[-1])
 
             def watchdog_reports():
-                return [dict((v.key, v.value) for v in status.values) for array in diagnostics
-                        for status in array.status if status.message == 'watchdog: no valid command, zero torque'
-                        and int(dict((v.key, v.value) for v in status.values)['time_ns']) > killed_ns]
+                return [
+                    {v.key: v.value for v in status.values}
+                    for array in diagnostics
+                    for status in array.status
+                    if status.message == 'watchdog: no valid command, zero torque'
+                    and int({v.key: v.value for v in status.values}['time_ns']) > killed_ns
+                ]
+
             spin_until(watchdog_reports)
             processes[1] = NodeProcess(tmp_path, 'cyl_control', 'robust_controller', *args)
             spin_until(lambda: plant.process.poll() is not None, timeout=60)
@@ -156,19 +212,27 @@ def test_watchdog_acts_within_its_timeout_when_the_controller_is_killed_and_trac
     watchdog = watchdog_reports()[0]
     acted, last_command = int(watchdog['time_ns']), int(watchdog['last_command_ns'])
     assert last_command == max(stamp_ns(c) for c in commands if stamp_ns(c) <= acted)
-    # the safe torque starts at the first tick past command_timeout (50 ms) after the newest admitted command
+    # the safe torque starts at the first tick past command_timeout (50 ms) after the newest
+    # admitted command
     assert 50_000_000 < acted - last_command <= 51_000_000
     zero_states = [stamp_ns(s) for s in states if stamp_ns(s) > last_command and not any(s.effort)]
-    assert zero_states[0] == acted + 1_000_000        # the state after that tick shows the zero torque applied
+    assert (
+        zero_states[0] == acted + 1_000_000
+    )  # the state after that tick shows the zero torque applied
     messages = [status.message for array in diagnostics for status in array.status]
     assert any('commands resumed' in m for m in messages)
-    resumed = sorted(stamp_ns(c) for c in commands if stamp_ns(c) > acted)   # the restarted controller's
+    resumed = sorted(
+        stamp_ns(c) for c in commands if stamp_ns(c) > acted
+    )  # the restarted controller's
     by_stamp = {stamp_ns(s): s for s in states}
     final = by_stamp[max(by_stamp)]
     t = stamp_ns(final) / 1e9
     q_d = np.array([0.5 * np.sin(t), 0.4 + 0.1 * np.sin(t), 0.3 + 0.1 * np.sin(t)])
-    outage_error = max(np.linalg.norm(q_d_at(stamp_ns(s) / 1e9) - np.array(s.position)) for s in states
-                       if 1.6e9 < stamp_ns(s) < resumed[0])
+    outage_error = max(
+        np.linalg.norm(q_d_at(stamp_ns(s) / 1e9) - np.array(s.position))
+        for s in states
+        if 1.6e9 < stamp_ns(s) < resumed[0]
+    )
     assert np.linalg.norm(q_d - np.array(final.position)) < 0.05 < outage_error
 
 
@@ -176,7 +240,9 @@ def q_d_at(t):
     return np.array([0.5 * np.sin(t), 0.4 + 0.1 * np.sin(t), 0.3 + 0.1 * np.sin(t)])
 
 
-def test_sixty_seconds_free_running_at_1khz_with_the_recorder_loses_nothing(paper, ros_domain, tmp_path):
+def test_sixty_seconds_free_running_at_1khz_with_the_recorder_loses_nothing(
+    paper, ros_domain, tmp_path
+):
     from conftest import short
     from cyl_control.graph import Graph
     from cyl_control.pipeline import recorder_factory
@@ -191,12 +257,22 @@ def test_sixty_seconds_free_running_at_1khz_with_the_recorder_loses_nothing(pape
         def wrapper(msg):
             published[publisher.topic_name] += 1
             publish(msg)
+
         publisher.publish = wrapper
 
-    with Graph(short(paper, 60.0), 'robust', mode='free_running', domain_id=ros_domain,
-               extra_nodes=[recorder_factory(bag)]) as graph:
+    with Graph(
+        short(paper, 60.0),
+        'robust',
+        mode='free_running',
+        domain_id=ros_domain,
+        extra_nodes=[recorder_factory(bag)],
+    ) as graph:
         trajectory = graph.trajectory
-        for publisher in (graph.plant.state_publisher, graph.plant.clock_publisher, graph.controller.publisher):
+        for publisher in (
+            graph.plant.state_publisher,
+            graph.plant.clock_publisher,
+            graph.controller.publisher,
+        ):
             counting(publisher)
         # windows sent before counting
         published[qos.DESIRED] = trajectory.next_tick // trajectory.settings.window

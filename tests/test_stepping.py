@@ -1,10 +1,9 @@
-"""The plant's stepping policy and the controller's desired buffer, without ROS: exact effects of each input."""
-import math
+"""
+The plant's stepping policy and the controller's desired
+buffer, without ROS: exact effects of each input.
+"""
 
-import numpy as np
-import pytest
-from hypothesis import given, settings
-from hypothesis import strategies as st
+import math
 
 from conftest import short
 from cyl_control.desired_buffer import DesiredBuffer
@@ -12,14 +11,23 @@ from cyl_sim.model import gravity_vector
 from cyl_sim.safety import REFUSAL_REASONS, SafetyLimits
 from cyl_sim.scenario import load_scenario
 from cyl_sim.stepping import PlantStepper
+from hypothesis import given, settings
+from hypothesis import strategies as st
+import numpy as np
+import pytest
+
 
 NAMES = ['joint1', 'joint2', 'joint3']
-SHORT_PAPER = short(load_scenario('paper'), 0.02)    # 20 ticks
-effort_values = st.one_of(st.floats(allow_nan=True, allow_infinity=True, width=64),
-                          st.floats(min_value=-50, max_value=50))
+SHORT_PAPER = short(load_scenario('paper'), 0.02)  # 20 ticks
+effort_values = st.one_of(
+    st.floats(allow_nan=True, allow_infinity=True, width=64),
+    st.floats(min_value=-50, max_value=50),
+)
 commands = st.tuples(
     st.sampled_from(['current', 'past', 'future', 'previous']),
-    st.one_of(st.permutations(NAMES), st.lists(st.sampled_from(NAMES + ['elbow', '']), max_size=4)),
+    st.one_of(
+        st.permutations(NAMES), st.lists(st.sampled_from(NAMES + ['elbow', '']), max_size=4)
+    ),
     st.lists(effort_values, min_size=0, max_size=5),
 )
 
@@ -31,11 +39,20 @@ def test_fuzzed_commands_step_exactly_when_valid_and_keep_the_state_finite(batch
     stepper.start(0.0)
     for when, names, effort in batch:
         now, period = stepper.time_ns, stepper.scenario.period_ns
-        stamp = {'current': now, 'past': now - 3 * period, 'future': now + period, 'previous': now - period}[when]
+        stamp = {
+            'current': now,
+            'past': now - 3 * period,
+            'future': now + period,
+            'previous': now - period,
+        }[when]
         before = stepper.plant.tick
         publish, refusal = stepper.offer(1.0, stamp, names, effort)
-        valid = (when == 'current' and sorted(names) == NAMES and len(effort) == 3
-                 and all(math.isfinite(v) for v in effort))
+        valid = (
+            when == 'current'
+            and sorted(names) == NAMES
+            and len(effort) == 3
+            and all(math.isfinite(v) for v in effort)
+        )
         assert np.isfinite(stepper.plant.q).all() and np.isfinite(stepper.plant.dq).all()
         assert stepper.plant.tick == before + (1 if valid and not stepper.done else 0)
         assert (refusal is None) == valid and publish == (valid and not stepper.done)
@@ -45,9 +62,12 @@ def test_fuzzed_commands_step_exactly_when_valid_and_keep_the_state_finite(batch
 def test_each_refusal_reason_is_counted_and_reordered_names_are_mapped():
     stepper = PlantStepper(SHORT_PAPER)
     period = stepper.scenario.period_ns
-    cases = [((0, NAMES, [1, 2, float('nan')]), 'non_finite'), ((0, NAMES, [1, 2]), 'wrong_length'),
-             ((0, ['joint1', 'joint2', 'elbow'], [1, 2, 3]), 'unknown_joints'),
-             ((period, NAMES, [0, 0, 0]), 'future')]
+    cases = [
+        ((0, NAMES, [1, 2, float('nan')]), 'non_finite'),
+        ((0, NAMES, [1, 2]), 'wrong_length'),
+        ((0, ['joint1', 'joint2', 'elbow'], [1, 2, 3]), 'unknown_joints'),
+        ((period, NAMES, [0, 0, 0]), 'future'),
+    ]
     for (stamp, names, effort), reason in cases:
         assert stepper.offer(0.0, stamp, names, effort).refusal == reason
         assert stepper.gate.refused[reason] == 1 and stepper.plant.tick == 0
@@ -71,7 +91,9 @@ def test_lockstep_equals_the_integrator_and_the_last_tick_command_ends_the_run()
         torque = [0.1 * tick, 1.0, 12.0]
         assert stepper.offer(0.0, stepper.time_ns, NAMES, torque) == (True, None)
         reference.step(np.array(torque))
-        assert np.array_equal(stepper.plant.q, reference.q) and np.array_equal(stepper.plant.dq, reference.dq)
+        assert np.array_equal(stepper.plant.q, reference.q) and np.array_equal(
+            stepper.plant.dq, reference.dq
+        )
     assert not stepper.done
     assert stepper.offer(0.0, stepper.time_ns, NAMES, [0.0, 0.0, 0.0]) == (False, None)
     assert stepper.done and stepper.failure is None and stepper.plant.tick == scenario.num_ticks
@@ -83,10 +105,13 @@ def test_lockstep_resends_after_resend_period_and_fails_after_lockstep_timeout()
     stepper.start(100.0)
     assert stepper.on_timer(100.1) is False
     assert stepper.on_timer(100.25) is True and stepper.on_timer(100.9) is True
-    stepper.offer(100.95, 0, NAMES, [0.0, 0.0, 0.0])      # progress restarts the clock
+    stepper.offer(100.95, 0, NAMES, [0.0, 0.0, 0.0])  # progress restarts the clock
     assert stepper.on_timer(101.5) is True and not stepper.done
     assert stepper.on_timer(102.0) is False
-    assert stepper.done and 'no command answered the state at t = 0.001 s within 1 s' in stepper.failure
+    assert (
+        stepper.done
+        and 'no command answered the state at t = 0.001 s within 1 s' in stepper.failure
+    )
 
 
 def test_leaving_the_workspace_fails_the_run_and_publishes_the_last_state():
@@ -104,16 +129,20 @@ def test_leaving_the_workspace_fails_the_run_and_publishes_the_last_state():
 def test_free_running_applies_the_newest_command_holds_it_then_the_watchdog_acts(safe_action):
     scenario = SHORT_PAPER
     period = scenario.period_ns
-    stepper = PlantStepper(scenario, mode='free_running', command_timeout=2 * period / 1e9,
-                           safe_action=safe_action)
+    stepper = PlantStepper(
+        scenario, mode='free_running', command_timeout=2 * period / 1e9, safe_action=safe_action
+    )
     stepper.start(0.0)
-    assert stepper.offer(0.0, 0, NAMES, [1.0, 2.0, 3.0]) == (False, None)    # applied at the next timer tick
+    assert stepper.offer(0.0, 0, NAMES, [1.0, 2.0, 3.0]) == (
+        False,
+        None,
+    )  # applied at the next timer tick
     assert stepper.on_timer(0.001) is True and stepper.applied_torque.tolist() == [1.0, 2.0, 3.0]
     assert stepper.offer(0.0, 0, NAMES, [1.0, 2.0, 3.0]).refusal == 'duplicate'
-    for now in (0.002, 0.003):         # held while the state answered (t = 0) is at most 2 periods old
+    for now in (0.002, 0.003):  # held while the state answered (t = 0) is at most 2 periods old
         stepper.on_timer(now)
         assert stepper.applied_torque.tolist() == [1.0, 2.0, 3.0] and not stepper.watchdog_active
-    stepper.on_timer(0.004)            # at t = 3 periods the command is older than command_timeout
+    stepper.on_timer(0.004)  # at t = 3 periods the command is older than command_timeout
     safe = gravity_vector(scenario.nominal) if safe_action == 'gravity' else np.zeros(3)
     assert stepper.watchdog_active and np.array_equal(stepper.applied_torque, safe)
     assert stepper.watchdog_since_ns == 3 * period
@@ -131,7 +160,7 @@ def test_desired_buffer_exact_then_tolerated_then_none_and_prunes_older_points()
     for stamp in (0, 5, 10, 20):
         buffer.add(stamp, *point(stamp))
     assert buffer.covers(0) and not buffer.covers(1)
-    assert buffer.at(10)[0][0] == 10 and len(buffer) == 3        # 0 dropped, 5 kept as latest earlier
-    assert buffer.at(18)[0][0] == 10 and len(buffer) == 2        # 10 is 8 ns older: used
+    assert buffer.at(10)[0][0] == 10 and len(buffer) == 3  # 0 dropped, 5 kept as latest earlier
+    assert buffer.at(18)[0][0] == 10 and len(buffer) == 2  # 10 is 8 ns older: used
     assert buffer.at(20)[0][0] == 20
-    assert buffer.at(31) is None and len(buffer) == 1            # 20 is 11 ns older: not used
+    assert buffer.at(31) is None and len(buffer) == 1  # 20 is 11 ns older: not used

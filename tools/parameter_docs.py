@@ -1,24 +1,26 @@
-"""The parameter files (``config/paper.yaml``) and README parameter tables, made from the schemas.
-
-    .venv/bin/python tools/parameter_docs.py           # rewrite whatever differs
-    .venv/bin/python tools/parameter_docs.py --check   # exit 1 naming each file that differs
 """
+The parameter files (``config/paper.yaml``) and README parameter tables, made from the schemas.
+
+.venv/bin/python tools/parameter_docs.py           # rewrite whatever differs
+.venv/bin/python tools/parameter_docs.py --check   # exit 1 naming each file that differs
+"""
+
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
-
-import yaml
+import sys
 
 from cyl_control.controller_node import CONTROLLER_NODE_PARAMETERS
 from cyl_control.controllers import CONTROLLERS
 from cyl_msgs_util.player_node import PLAYER_PARAMETERS
 from cyl_msgs_util.recorder_node import RECORDER_PARAMETERS
 from cyl_sim.safety import PLANT_PARAMETERS
-from cyl_sim.scenario import SCENARIO_PARAMETERS, resolve_config
-from cyl_sim.scenario_parameters import SOURCE, scenario_parameters
+from cyl_sim.scenario import resolve_config, SCENARIO_PARAMETERS
+from cyl_sim.scenario_parameters import scenario_parameters, SOURCE
 from cyl_sim.trajectory_node import TRAJECTORY_PARAMETERS
+import yaml
+
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / 'ros2_ws' / 'src'
@@ -40,10 +42,12 @@ def parameter_file(comment: str, values: dict) -> str:
 
 
 def scenario_file() -> str:
-    comment = ('# The paper scenario as ROS parameters, for every node (`/**`):\n'
-               '# ros2 run cyl_sim plant --ros-args --params-file\n'
-               '# $(ros2 pkg prefix cyl_sim)/share/cyl_sim/config/paper.yaml.\n'
-               '# Values: cyl_sim/scenarios/paper.yaml; descriptions: ros2 param describe.\n')
+    comment = (
+        '# The paper scenario as ROS parameters, for every node (`/**`):\n# ros2 run cyl_sim '
+        'plant --ros-args --params-file\n# $(ros2 pkg prefix '
+        'cyl_sim)/share/cyl_sim/config/paper.yaml.\n# Values: cyl_sim/scenarios/paper.yaml; '
+        'descriptions: ros2 param describe.\n'
+    )
     return parameter_file(comment, paper_parameters())
 
 
@@ -53,9 +57,11 @@ def paper_parameters() -> dict:
 
 
 def controller_file() -> str:
-    comment = ('# Controller constants of the paper for every controller node; the robust\n'
-               '# constants without a default (rho, alpha, beta, d, phi) are derived from the\n'
-               '# scenario: set them here to fix them.\n')
+    comment = (
+        '# Controller constants of the paper for every controller node; the robust\n# constants '
+        'without a default (rho, alpha, beta, d, phi) are derived from the\n# scenario: set them '
+        'here to fix them.\n'
+    )
     values = dict(CONTROLLER_NODE_PARAMETERS.defaults)
     for name, cls in CONTROLLERS.items():
         values |= {f'{name}.{key}': value for key, value in cls.schema.defaults.items()}
@@ -64,23 +70,35 @@ def controller_file() -> str:
 
 def allowed(spec) -> str:
     """What values ``spec`` allows, in words."""
-    parts = [f"one of {', '.join(spec.choices)}"] if spec.choices else []
+    parts = [f'one of {", ".join(spec.choices)}'] if spec.choices else []
     if spec.size is not None:
         parts.append(f'{spec.size} entries')
-    words = {'gt<>': '> {}', 'gt_eq<>': '>= {}', 'lt<>': '< {}', 'lt_eq<>': '<= {}',
-             'bounds<>': '[{}, {}]'}
-    parts += [words[validator].format(*arguments) for validator, arguments in spec.validation
-              if validator in words]
+    words = {
+        'gt<>': '> {}',
+        'gt_eq<>': '>= {}',
+        'lt<>': '< {}',
+        'lt_eq<>': '<= {}',
+        'bounds<>': '[{}, {}]',
+    }
+    parts += [
+        words[validator].format(*arguments)
+        for validator, arguments in spec.validation
+        if validator in words
+    ]
     return '; '.join(parts)
 
 
 def table(schema, prefix: str = '', values: tuple = ('default', None, '(see description)')) -> str:
-    """A Markdown table of ``schema``'s parameters (named ``<prefix>.<name>``); ``values``: the
-    heading of the value column, its values (None: the schema's defaults), the text for none."""
+    """
+    A Markdown table of ``schema``'s parameters (named ``<prefix>.<name>``); ``values``: the
+    heading of the value column, its values (None: the schema's defaults), the text for none.
+    """
     heading, defaults, missing = values
     defaults = schema.defaults if defaults is None else defaults
-    rows = [f'| parameter | type | {heading} | allowed | description |',
-            '| --- | --- | --- | --- | --- |']
+    rows = [
+        f'| parameter | type | {heading} | allowed | description |',
+        '| --- | --- | --- | --- | --- |',
+    ]
     for spec in schema:
         default = f'`{yaml_value(defaults[spec.name])}`' if spec.name in defaults else missing
         kind = spec.type + (', read-only' if spec.read_only else '')
@@ -92,15 +110,24 @@ def table(schema, prefix: str = '', values: tuple = ('default', None, '(see desc
 def readme_tables() -> str:
     """The README's parameter section, between the markers."""
     scenario = table(SCENARIO_PARAMETERS, values=('paper', paper_parameters(), '(not in paper)'))
-    sections = [('Every node: the scenario (values of `paper`; the keys of another trajectory '
-                 'type are declared when it is the one in effect)', scenario),
-                ('`plant`', table(PLANT_PARAMETERS)),
-                ('`trajectory`', table(TRAJECTORY_PARAMETERS)),
-                ('Controller nodes', table(CONTROLLER_NODE_PARAMETERS))]
-    sections += [(f'Controller nodes: `{name}` constants', table(cls.schema, f'{name}.'))
-                 for name, cls in CONTROLLERS.items()]
-    sections += [('`recorder`', table(RECORDER_PARAMETERS)),
-                 ('`player`', table(PLAYER_PARAMETERS))]
+    sections = [
+        (
+            'Every node: the scenario (values of `paper`; the keys of another trajectory type '
+            'are declared when it is the one in effect)',
+            scenario,
+        ),
+        ('`plant`', table(PLANT_PARAMETERS)),
+        ('`trajectory`', table(TRAJECTORY_PARAMETERS)),
+        ('Controller nodes', table(CONTROLLER_NODE_PARAMETERS)),
+    ]
+    sections += [
+        (f'Controller nodes: `{name}` constants', table(cls.schema, f'{name}.'))
+        for name, cls in CONTROLLERS.items()
+    ]
+    sections += [
+        ('`recorder`', table(RECORDER_PARAMETERS)),
+        ('`player`', table(PLAYER_PARAMETERS)),
+    ]
     body = '\n\n'.join(f'#### {title}\n\n{text}' for title, text in sections)
     return f'{BEGIN}\n{body}\n{END}'
 
@@ -110,9 +137,11 @@ def generated() -> dict:
     readme = README.read_text()
     head, _, rest = readme.partition(BEGIN)
     _, _, tail = rest.partition(END)
-    return {SRC / 'cyl_sim' / 'config' / 'paper.yaml': scenario_file(),
-            SRC / 'cyl_control' / 'config' / 'paper.yaml': controller_file(),
-            README: head + readme_tables() + tail}
+    return {
+        SRC / 'cyl_sim' / 'config' / 'paper.yaml': scenario_file(),
+        SRC / 'cyl_control' / 'config' / 'paper.yaml': controller_file(),
+        README: head + readme_tables() + tail,
+    }
 
 
 def main(argv=None) -> int:
@@ -122,8 +151,10 @@ def main(argv=None) -> int:
     stale = [path for path, text in generated().items() if path.read_text() != text]
     for path in stale:
         if args.check:
-            print(f'{path.relative_to(ROOT)} differs from the schemas: '
-                  'run tools/parameter_docs.py', file=sys.stderr)
+            print(
+                f'{path.relative_to(ROOT)} differs from the schemas: run tools/parameter_docs.py',
+                file=sys.stderr,
+            )
         else:
             path.write_text(generated()[path])
             print(f'wrote {path.relative_to(ROOT)}')

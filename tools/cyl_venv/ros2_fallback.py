@@ -1,4 +1,5 @@
-"""Minimal ``ros2`` command line for environments without a ROS 2 install.
+"""
+Minimal ``ros2`` command line for environments without a ROS 2 install.
 
 Installed as ``<prefix>/bin/ros2`` by :mod:`cyl_venv.ament_shim` when no
 real ``ros2`` is on ``PATH``.  It provides only ``ros2 run`` and ``ros2 pkg
@@ -14,7 +15,8 @@ import os
 import shlex
 import sys
 
-from ament_index_python import PackageNotFoundError, get_package_prefix, get_packages_with_prefixes
+from ament_index_python import get_package_prefix, get_packages_with_prefixes, PackageNotFoundError
+
 
 VERBS = ('run', 'pkg')
 
@@ -56,7 +58,9 @@ def get_executable_paths(package_name):
 
 def get_executable_path(package_name, executable_name):
     """Return the single executable called ``executable_name`` in the package, or None."""
-    matches = [p for p in get_executable_paths(package_name) if os.path.basename(p) == executable_name]
+    matches = [
+        p for p in get_executable_paths(package_name) if os.path.basename(p) == executable_name
+    ]
     if len(matches) > 1:
         raise MultipleExecutables(matches)
     return matches[0] if matches else None
@@ -110,28 +114,43 @@ def pkg_list(args):
 def build_parser():
     """Return the argument parser for the supported commands."""
     parser = argparse.ArgumentParser(
-        prog='ros2', description='ros2 fallback of the cyl workbench (no ROS 2 install found).',
-        epilog="Only 'run' and 'pkg' are provided by this fallback; "
-               'a real ROS 2 install provides the other commands.')
-    commands = parser.add_subparsers(title='Commands',
-                                     metavar='Call `ros2 <command> -h` for more detailed usage.')
+        prog='ros2',
+        description='ros2 fallback of the cyl workbench (no ROS 2 install found).',
+        epilog="Only 'run' and 'pkg' are provided by this fallback; a real ROS 2 install "
+        'provides the other commands.',
+    )
+    commands = parser.add_subparsers(
+        title='Commands', metavar='Call `ros2 <command> -h` for more detailed usage.'
+    )
 
-    p = commands.add_parser('run', help='Run a package specific executable',
-                            description='Run a package specific executable.')
-    p.add_argument('--prefix', help='Prefix command, which should go before the executable. '
-                                    'Command must be wrapped in quotes if it contains spaces '
-                                    "(e.g. --prefix 'gdb -ex run --args').")
+    p = commands.add_parser(
+        'run',
+        help='Run a package specific executable',
+        description='Run a package specific executable.',
+    )
+    p.add_argument(
+        '--prefix',
+        help='Prefix command, which should go before the executable. Command must be wrapped in '
+        "quotes if it contains spaces (e.g. --prefix 'gdb -ex run --args').",
+    )
     p.add_argument('package_name', help='Name of the ROS package')
     p.add_argument('executable_name', help='Name of the executable')
-    p.add_argument('argv', nargs=argparse.REMAINDER,
-                   help="Pass arbitrary arguments to the executable (incl. '--ros-args ...')")
+    p.add_argument(
+        'argv',
+        nargs=argparse.REMAINDER,
+        help="Pass arbitrary arguments to the executable (incl. '--ros-args ...')",
+    )
     p.set_defaults(func=run)
 
-    pkg = commands.add_parser('pkg', help='Various package related sub-commands',
-                              description='Various package related sub-commands.')
+    pkg = commands.add_parser(
+        'pkg',
+        help='Various package related sub-commands',
+        description='Various package related sub-commands.',
+    )
     pkg.set_defaults(func=lambda args: pkg.print_help())
-    verbs = pkg.add_subparsers(title='Commands',
-                               metavar='Call `ros2 pkg <command> -h` for more detailed usage.')
+    verbs = pkg.add_subparsers(
+        title='Commands', metavar='Call `ros2 pkg <command> -h` for more detailed usage.'
+    )
     p = verbs.add_parser('executables', help='Output a list of package specific executables')
     p.add_argument('package_name', nargs='?', help='The package name')
     p.add_argument('--full-path', action='store_true', help='Show full path of each executable')
@@ -150,9 +169,11 @@ def main(argv=None):
     """Run the command; return an exit code or an error message (for ``sys.exit``)."""
     argv = sys.argv[1:] if argv is None else argv
     if argv and not argv[0].startswith('-') and argv[0] not in VERBS:
-        return (f"ros2 {argv[0]}: not available. This is the cyl workbench's ros2 fallback, which "
-                "provides only 'ros2 run' and 'ros2 pkg'; install ROS 2 (e.g. Jazzy) and source "
-                'its setup script for the other commands.')
+        return (
+            f"ros2 {argv[0]}: not available. This is the cyl workbench's ros2 fallback, which "
+            "provides only 'ros2 run' and 'ros2 pkg'; install ROS 2 (e.g. Jazzy) and source its "
+            'setup script for the other commands.'
+        )
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)

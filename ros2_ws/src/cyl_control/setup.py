@@ -2,6 +2,7 @@ from glob import glob
 
 from setuptools import find_packages, setup
 
+
 package_name = 'cyl_control'
 
 setup(
@@ -18,7 +19,8 @@ setup(
     zip_safe=True,
     maintainer='cyl workbench maintainers',
     maintainer_email='maintainers@cyl-workbench.invalid',
-    description='Robust, PID, FOPID and adaptive optimal controllers, offline engine and the cyl CLI.',
+    description='Robust, PID, FOPID and adaptive optimal controllers, offline engine and the cyl '
+                'CLI.',
     license='Apache-2.0',
     entry_points={
         'console_scripts': [

@@ -2,6 +2,7 @@ from glob import glob
 
 from setuptools import find_packages, setup
 
+
 package_name = 'cyl_msgs_util'
 
 setup(

@@ -1,1 +1,4 @@
-"""Controllers for the cylindrical manipulator, the offline engine, metrics, analysis and the ``cyl`` CLI."""
+"""
+Controllers for the cylindrical manipulator, the offline
+engine, metrics, analysis and the ``cyl`` CLI.
+"""

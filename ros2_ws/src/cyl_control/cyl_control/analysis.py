@@ -1,10 +1,12 @@
-"""Recorded runs back to RunRecords and metrics, without ROS: reads the recorder's MCAP bags.
+"""
+Recorded runs back to RunRecords and metrics, without ROS: reads the recorder's MCAP bags.
 
-A bag holds /joint_states (sensor_msgs/JointState: header.stamp = t_k, position q, velocity dq, effort = the torque
-applied over the period that ended at t_k), /joint_commands (JointState: header.stamp = the stamp of the state it
-answers, effort = tau_k) and /desired (trajectory_msgs/JointTrajectory windows: each point at header.stamp +
-time_from_start carries q_d, dq_d, ddq_d). The messages are joined by stamp in integer nanoseconds: a tick is a state
-stamp that has both a command and a desired.
+A bag holds /joint_states (sensor_msgs/JointState: header.stamp = t_k, position q, velocity dq,
+effort = the torque applied over the period that ended at t_k), /joint_commands (JointState:
+header.stamp = the stamp of the state it answers, effort = tau_k) and /desired
+(trajectory_msgs/JointTrajectory windows: each point at header.stamp + time_from_start carries q_d,
+dq_d, ddq_d). The messages are joined by stamp in integer nanoseconds: a tick is a state stamp that
+has both a command and a desired.
 
 Messages are deserialised as ``bag_reader.read_messages`` does, by rosbags'
 ``Typestore.deserialize_cdr`` with its built-in Jazzy type store, so neither rclpy nor the ROS
@@ -14,37 +16,49 @@ message packages are needed. It was the fastest of the three on a 10 s, 1 kHz ba
 ``rclpy.serialization.serialize_message`` output carries trailing padding that it refuses
 (``SerdeError``).
 """
+
 from __future__ import annotations
 
 import functools
 import json
-import warnings
 from pathlib import Path
-
-import numpy as np
-import yaml
+import warnings
 
 from cyl_msgs_util import interface
 from cyl_msgs_util.bag_reader import jazzy_typestore, read_bag
 from cyl_sim.integrator import seconds
+import numpy as np
+import yaml
 
 from .engine import RunRecord
 
-TOPIC_TYPES = {topic: interface.TOPIC_TYPES[topic]
-               for topic in (interface.JOINT_STATES, interface.JOINT_COMMANDS, interface.DESIRED)}
+
+TOPIC_TYPES = {
+    topic: interface.TOPIC_TYPES[topic]
+    for topic in (interface.JOINT_STATES, interface.JOINT_COMMANDS, interface.DESIRED)
+}
 
 
 @functools.lru_cache(maxsize=None)
 def _joint_order(names: tuple) -> list:
-    """``interface.joint_order``, cached per name tuple; ValueError unless ``names`` is a permutation of joint1..3."""
+    """
+    ``interface.joint_order``, cached per name tuple; ValueError
+    unless ``names`` is a permutation of joint1..3.
+    """
     order = interface.joint_order(names)
     if order is None:
-        raise ValueError(f'joint names must be a permutation of {list(interface.JOINT_NAMES)}, got {list(names)}')
+        raise ValueError(
+            f'joint names must be a permutation of {list(interface.JOINT_NAMES)}, got '
+            f'{list(names)}'
+        )
     return order
 
 
 def _ordered(values: np.ndarray, order: list | None) -> np.ndarray:
-    """A per-joint field in joint1..3 order; an empty field (a command's position, say) stays empty."""
+    """
+    A per-joint field in joint1..3 order; an empty field (a
+    command's position, say) stays empty.
+    """
     return values if len(values) == 0 else values[order]
 
 
@@ -55,7 +69,10 @@ def _check_types(message) -> None:
 
 
 def _read_topics(path) -> dict:
-    """{topic: [deserialised messages]} of the bag's three topics; a TruncatedBagWarning passes through."""
+    """
+    {topic: [deserialised messages]} of the bag's three
+    topics; a TruncatedBagWarning passes through.
+    """
     typestore = jazzy_typestore()
     messages = {topic: [] for topic in TOPIC_TYPES}
     for message in read_bag(path, topics=TOPIC_TYPES):
@@ -65,12 +82,18 @@ def _read_topics(path) -> dict:
 
 
 def _joint_states(messages) -> dict:
-    """{stamp [ns]: (position, velocity, effort)} in joint1..3 order; a repeated stamp keeps its last message."""
+    """
+    {stamp [ns]: (position, velocity, effort)} in joint1..3
+    order; a repeated stamp keeps its last message.
+    """
     by_stamp = {}
     for msg in messages:
         order = _joint_order(tuple(msg.name))
         by_stamp[interface.stamp_to_ns(msg.header.stamp)] = (
-            _ordered(msg.position, order), _ordered(msg.velocity, order), _ordered(msg.effort, order))
+            _ordered(msg.position, order),
+            _ordered(msg.velocity, order),
+            _ordered(msg.effort, order),
+        )
     return by_stamp
 
 
@@ -82,13 +105,18 @@ def _desired(messages) -> dict:
         start = interface.stamp_to_ns(msg.header.stamp)
         for point in msg.points:
             by_stamp[start + interface.stamp_to_ns(point.time_from_start)] = (
-                _ordered(point.positions, order), _ordered(point.velocities, order),
-                _ordered(point.accelerations, order))
+                _ordered(point.positions, order),
+                _ordered(point.velocities, order),
+                _ordered(point.accelerations, order),
+            )
     return by_stamp
 
 
 def _regular_steps(ticks: np.ndarray) -> np.ndarray:
-    """For each pair of consecutive ticks [ns], whether they are one control period apart (the smallest spacing)."""
+    """
+    For each pair of consecutive ticks [ns], whether they are one
+    control period apart (the smallest spacing).
+    """
     steps = np.diff(ticks)
     return steps == steps.min() if steps.size else np.zeros(0, dtype=bool)
 
@@ -100,31 +128,40 @@ def _warn_gaps(path, ticks: np.ndarray, regular: np.ndarray) -> None:
     steps = np.diff(ticks)
     missing = int(np.sum(steps[~regular] // steps.min() - 1))
     first_gap = int(ticks[np.flatnonzero(~regular)[0]])
-    warnings.warn(f'{path}: {missing} ticks missing between t = {seconds(int(ticks[0])):g} s and '
-                  f'{seconds(int(ticks[-1])):g} s (first gap after t = {seconds(first_gap):g} s); '
-                  f'analysing the {ticks.size} complete ticks')
+    warnings.warn(
+        f'{path}: {missing} ticks missing between t = {seconds(int(ticks[0])):g} s and '
+        f'{seconds(int(ticks[-1])):g} s (first gap after t = {seconds(first_gap):g} s); '
+        f'analysing the {ticks.size} complete ticks'
+    )
 
 
-def _warn_unapplied(path, ticks: np.ndarray, regular: np.ndarray, commanded: np.ndarray,
-                    applied: np.ndarray) -> None:
-    """Warn when a state's effort (the torque applied over the period before it) differs from the previous tick's
-    command, as when a free-running plant held a late command."""
+def _warn_unapplied(
+    path, ticks: np.ndarray, regular: np.ndarray, commanded: np.ndarray, applied: np.ndarray
+) -> None:
+    """
+    Warn when a state's effort (the torque applied over the period before it) differs from the
+    previous tick's command, as when a free-running plant held a late command.
+    """
     if applied.shape != commanded.shape:
         return  # states without effort: nothing to compare
     differs = regular & np.any(commanded[:-1] != applied[1:], axis=1)
     if differs.any():
         first = int(ticks[1:][differs][0])
-        warnings.warn(f'{path}: in {int(differs.sum())} of {int(regular.sum())} periods the plant applied a '
-                      f'torque other than the command (first at t = {seconds(first):g} s); '
-                      f'the record holds the commands')
+        warnings.warn(
+            f'{path}: in {int(differs.sum())} of {int(regular.sum())} periods the plant applied '
+            f'a torque other than the command (first at t = {seconds(first):g} s); the record '
+            'holds the commands'
+        )
 
 
 def record_from_bag(path) -> RunRecord:
-    """The RunRecord of a recorded run: a bag directory or ``.mcap`` file of our recorder.
+    """
+    The RunRecord of a recorded run: a bag directory or ``.mcap`` file of our recorder.
 
-    Times are the tick stamps in s; q [rad, m, m], torques [N m, N, N]. Warns when ticks are missing between the
-    first and the last complete tick; a truncated bag (TruncatedBagWarning) is analysed up to its last complete
-    chunk. ValueError when no tick has a state, a command and a desired.
+    Times are the tick stamps in s; q [rad, m, m], torques [N m, N, N]. Warns when ticks are
+    missing between the first and the last complete tick; a truncated bag (TruncatedBagWarning) is
+    analysed up to its last complete chunk. ValueError when no tick has a state, a command and a
+    desired.
     """
     messages = _read_topics(path)
     states = _joint_states(messages[interface.JOINT_STATES])
@@ -132,8 +169,10 @@ def record_from_bag(path) -> RunRecord:
     desired = _desired(messages[interface.DESIRED])
     tick_stamps = sorted(states.keys() & commands.keys() & desired.keys())
     if not tick_stamps:
-        raise ValueError(f'{path}: no tick has a state, a command and a desired '
-                         f'({len(states)} states, {len(commands)} commands, {len(desired)} desired points)')
+        raise ValueError(
+            f'{path}: no tick has a state, a command and a desired ({len(states)} states, '
+            f'{len(commands)} commands, {len(desired)} desired points)'
+        )
     ticks = np.array(tick_stamps, dtype=np.int64)
     regular = _regular_steps(ticks)
     _warn_gaps(path, ticks, regular)
@@ -151,13 +190,16 @@ def run_name(path) -> str:
     return path.name if path.is_dir() else path.stem
 
 
-#: The run-describing fields of a metrics row (experiments.RunSpec.describe), None when a bag does not say.
+#: The run-describing fields of a metrics row (experiments.RunSpec.describe), None when a bag does
+#: not say.
 DESCRIPTION_KEYS = ('controller', 'mode', 'k', 'c', 'scenario', 'uncertain')
 
 
 def run_description(path) -> dict:
-    """What the run was, from a bag directory's ``metadata.yaml`` custom_data (JSON values, as
-    ``pipeline.run_spec_recorded`` writes them); {} for a lone ``.mcap`` or a bag without it."""
+    """
+    What the run was, from a bag directory's ``metadata.yaml`` custom_data (JSON values, as
+    ``pipeline.run_spec_recorded`` writes them); {} for a lone ``.mcap`` or a bag without it.
+    """
     metadata = Path(path) / 'metadata.yaml'
     if not metadata.is_file():
         return {}
@@ -170,10 +212,16 @@ def run_description(path) -> dict:
 
 
 def analyze_bag(path):
-    """(record, metrics row) of one bag: the row has DESCRIPTION_KEYS (from the bag, else None), name, bag and
-    the metrics."""
+    """
+    (record, metrics row) of one bag: the row has DESCRIPTION_KEYS (from the bag, else None), name,
+    bag and the metrics.
+    """
     record = record_from_bag(path)
-    row = dict.fromkeys(DESCRIPTION_KEYS) | run_description(path) | {'name': run_name(path), 'bag': str(path)}
+    row = (
+        dict.fromkeys(DESCRIPTION_KEYS)
+        | run_description(path)
+        | {'name': run_name(path), 'bag': str(path)}
+    )
     return record, row | record.metrics()
 
 

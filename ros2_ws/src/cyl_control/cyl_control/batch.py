@@ -1,46 +1,51 @@
-"""Batch engine: many instances of one scenario's closed loop integrated together, vectorised over the batch.
+"""
+Batch engine: many instances of one scenario's closed loop integrated together, vectorised over the
+batch.
 
-An instance is the scenario with its own true mass scale (``true_mass_scale``: J13, m2, m3 = scale x nominal) and
-its own controller constants (robust: mode, k, c, ...; pid: kp, ki, kd). Every instance runs exactly the tick
-sequence of the offline engine (``engine.run_offline``): at t_k the controller's torque for (q_k, dq_k) and the
-desired at t_k, clamped to the plant's torque limits (``cyl_sim.safety.SafetyLimits``), is held over [t_k, t_k+1)
-with RK4 (``cyl_sim.integrator.rk4_step``, ``substeps`` per period). The results equal running each instance
+An instance is the scenario with its own true mass scale (``true_mass_scale``: J13, m2, m3 = scale
+x nominal) and its own controller constants (robust: mode, k, c, ...; pid: kp, ki, kd). Every
+instance runs exactly the tick sequence of the offline engine (``engine.run_offline``): at t_k the
+controller's torque for (q_k, dq_k) and the desired at t_k, clamped to the plant's torque limits
+(``cyl_sim.safety.SafetyLimits``), is held over [t_k, t_k+1) with RK4
+(``cyl_sim.integrator.rk4_step``, ``substeps`` per period). The results equal running each instance
 alone through the offline engine (tests/test_batch.py: every state to 1e-9).
 
-Arrays are joint-major: a batch state is (6, B) (q1..q3, dq1..dq3 rows), torques (3, B); per-instance constants
-are (B,) arrays broadcasting along the joint axis. The scalar modules' code does the work wherever it is written
-for arrays: the plant is ``Manipulator.joint_acceleration`` with per-instance masses (``LumpedParameters`` of
-arrays), the robust law is ``RobustController.torque`` (written per component) with the derived constants of
-``robust_bounds`` (through ``from_scenario``), and PID is ``PidController.torque``; both unchanged.
+Arrays are joint-major: a batch state is (6, B) (q1..q3, dq1..dq3 rows), torques (3, B);
+per-instance constants are (B,) arrays broadcasting along the joint axis. The scalar modules' code
+does the work wherever it is written for arrays: the plant is ``Manipulator.joint_acceleration``
+with per-instance masses (``LumpedParameters`` of arrays), the robust law is
+``RobustController.torque`` (written per component) with the derived constants of ``robust_bounds``
+(through ``from_scenario``), and PID is ``PidController.torque``; both unchanged.
 
 Those axes stay inside the engine; what leaves it has the axes of ``engine.RunRecord``: with
 ``record=True`` the result's ``record`` is one RunRecord of the batch, signals (B, N+1, 3), and
 ``record.instance(i)`` is instance i's run.
 
-Metrics are accumulated tick by tick (``StreamingMetrics``: the definitions of ``metrics.compute_metrics``, tested
-equal to it on recorded runs); with ``record=True`` the whole run is kept and ``compute_metrics`` itself is used.
-Instances are integrated in chunks of ``chunk`` instances (default 8192, the fastest of the sizes 4096-24576
-tried on the 2-core development machine: a chunk's (B,) arrays are 64 kB); ``workers`` > 1 runs chunks in that
-many processes.
+Metrics are accumulated tick by tick (``StreamingMetrics``: the definitions of
+``metrics.compute_metrics``, tested equal to it on recorded runs); with ``record=True`` the whole
+run is kept and ``compute_metrics`` itself is used. Instances are integrated in chunks of ``chunk``
+instances (default 8192, the fastest of the sizes 4096-24576 tried on the 2-core development
+machine: a chunk's (B,) arrays are 64 kB); ``workers`` > 1 runs chunks in that many processes.
 
     from cyl_control.batch import grid, run_batch
-    result = run_batch(load_scenario('paper'), grid(mass_scale=[1.0, 1.2], k=[0.5, 1, 2], c=[10, 15]))
-    result.rows()      # one dict per instance: controller, mode, k, c, mass_scale, finite, saturated, metrics
+    instances = grid(mass_scale=[1.0, 1.2], k=[0.5, 1, 2], c=[10, 15])
+    result = run_batch(load_scenario('paper'), instances)
+    result.rows()   # per instance: controller, mode, k, c, mass_scale, finite, saturated, metrics
 
 The batched controllers (``BATCH_CLASSES``) are ``BatchController`` subclasses of the scalar
 classes, every one built as ``cls(scenario, size, params)`` by ``batch_controller``.
 """
+
 from __future__ import annotations
 
+from dataclasses import dataclass, field, replace
 import math
 import time
-from dataclasses import dataclass, field, replace
-
-import numpy as np
 
 from cyl_sim.integrator import rk4_step, seconds
 from cyl_sim.model import LumpedParameters, Manipulator
 from cyl_sim.safety import SafetyLimits
+import numpy as np
 
 from .controllers import make_controller
 from .controllers.pid import PidController
@@ -48,33 +53,59 @@ from .controllers.robust import RobustController
 from .engine import RunRecord
 from .metrics import METRIC_KEYS, SETTLING_THRESHOLD
 
+
 DEFAULT_CHUNK = 8192
 
 
 @dataclass(frozen=True)
 class Instance:
-    """One member of a batch: the scenario with masses ``mass_scale`` x nominal (None: the scenario's own
-    ``true_mass_scale``) under ``controller`` with the constants ``params`` (any of its declared parameters)."""
+    """
+    One member of a batch: the scenario with masses ``mass_scale`` x nominal (None: the scenario's
+    own ``true_mass_scale``) under ``controller`` with the constants ``params`` (any of its
+    declared parameters).
+    """
 
     mass_scale: float | None = None
     controller: str = 'robust'
     params: dict = field(default_factory=dict)
 
     def scenario_overrides(self) -> dict:
-        """What makes this instance's scenario out of the batch's: for running it alone (``load_scenario``)."""
+        """
+        What makes this instance's scenario out of the batch's:
+        for running it alone (``load_scenario``).
+        """
         return {} if self.mass_scale is None else {'true_mass_scale': float(self.mass_scale)}
 
 
 def grid(mass_scale=(None,), k=(None,), c=(None,), mode=('linear',)) -> list:
-    """Robust-controller instances for every combination of the given values (None: the default)."""
-    return [Instance(s, 'robust', {name: value for name, value in (('mode', m), ('k', kk), ('c', cc))
-                                   if value is not None})
-            for m in mode for cc in c for kk in k for s in mass_scale]
+    """
+    Robust-controller instances for every combination of
+    the given values (None: the default).
+    """
+    return [
+        Instance(
+            s,
+            'robust',
+            {
+                name: value
+                for name, value in (('mode', m), ('k', kk), ('c', cc))
+                if value is not None
+            },
+        )
+        for m in mode
+        for cc in c
+        for kk in k
+        for s in mass_scale
+    ]
 
 
-def sample(count: int, mass_range=(0.8, 1.2), seed: int = 0, k=(None,), c=(None,), mode=('linear',)) -> list:
-    """``count`` mass scales drawn uniformly from ``mass_range`` (numpy default_rng(seed)), each under every
-    combination of k, c and mode."""
+def sample(
+    count: int, mass_range=(0.8, 1.2), seed: int = 0, k=(None,), c=(None,), mode=('linear',)
+) -> list:
+    """
+    ``count`` mass scales drawn uniformly from ``mass_range`` (numpy default_rng(seed)), each under
+    every combination of k, c and mode.
+    """
     low, high = (float(v) for v in mass_range)
     if count < 1:
         raise ValueError(f'the number of samples must be positive, got {count}')
@@ -85,7 +116,8 @@ def sample(count: int, mass_range=(0.8, 1.2), seed: int = 0, k=(None,), c=(None,
 
 
 class BatchController:
-    """Mixin of the batched controllers, listed before the scalar class it batches
+    """
+    Mixin of the batched controllers, listed before the scalar class it batches
     (``class BatchPid(BatchController, PidController)``): that class's constants as (B,) arrays
     (a string constant one value for the batch), its signals (3, B) arrays.
 
@@ -100,8 +132,10 @@ class BatchController:
 
 
 class BatchRobust(BatchController, RobustController):
-    """``RobustController`` over a batch of one mode; the law is the scalar controller's own,
-    run on the three (B,) rows."""
+    """
+    ``RobustController`` over a batch of one mode; the law is the scalar controller's own,
+    run on the three (B,) rows.
+    """
 
     def torque(self, t, q, dq, q_d, dq_d, ddq_d):
         return np.array(super().torque(t, q, dq, q_d, dq_d, ddq_d))
@@ -119,11 +153,15 @@ BATCH_CONTROLLERS = tuple(BATCH_CLASSES)
 
 
 def batch_controller(scenario, controllers: list):
-    """One batched controller for scalar ``controllers`` of one class (and, robust, one mode): every numeric
-    constant stacked into a (B,) array."""
+    """
+    One batched controller for scalar ``controllers`` of one class (and, robust, one mode): every
+    numeric constant stacked into a (B,) array.
+    """
     first = controllers[0]
     if first.name not in BATCH_CLASSES:
-        raise ValueError(f"the batch engine runs {', '.join(BATCH_CONTROLLERS)} controllers, not {first.name!r}")
+        raise ValueError(
+            f'the batch engine runs {", ".join(BATCH_CONTROLLERS)} controllers, not {first.name!r}'
+        )
     values = {}
     for name, value in first.values.items():
         if isinstance(value, str):
@@ -137,21 +175,32 @@ def batch_controller(scenario, controllers: list):
 
 
 class StreamingMetrics:
-    """The metrics of ``compute_metrics`` for B instances, accumulated one tick at a time.
+    """
+    The metrics of ``compute_metrics`` for B instances, accumulated one tick at a time.
 
-    ``update(t, error, torque)`` with (3, B) arrays at every tick k = 0..N, t_k = k h; ``result()`` gives the
-    (B,) or (3, B) arrays of every METRIC_KEYS entry (settling_time NaN where ``compute_metrics`` gives None).
+    ``update(t, error, torque)`` with (3, B) arrays at every tick k = 0..N, t_k = k h; ``result()``
+    gives the (B,) or (3, B) arrays of every METRIC_KEYS entry (settling_time NaN where
+    ``compute_metrics`` gives None).
     """
 
     def __init__(self, size: int):
         self.size = size
         self.ticks = 0
         zeros = np.zeros
-        self.sum_norm2, self.iae, self.ise, self.itae = zeros(size), zeros(size), zeros(size), zeros(size)
-        self.max_abs, self.sum_tau2, self.peak = zeros((3, size)), zeros((3, size)), zeros((3, size))
+        self.sum_norm2, self.iae, self.ise, self.itae = (
+            zeros(size),
+            zeros(size),
+            zeros(size),
+            zeros(size),
+        )
+        self.max_abs, self.sum_tau2, self.peak = (
+            zeros((3, size)),
+            zeros((3, size)),
+            zeros((3, size)),
+        )
         self.variation = zeros(size)
         self.last_above = np.full(size, -1, dtype=np.int64)
-        self.prev = None    # (t, norm, norm^2, t norm, torque) of the previous tick
+        self.prev = None  # (t, norm, norm^2, t norm, torque) of the previous tick
 
     def update(self, t: float, error, torque) -> None:
         norm2 = np.add.reduce(error * error, axis=0)
@@ -169,17 +218,30 @@ class StreamingMetrics:
         self.sum_tau2 += torque * torque
         np.maximum(self.peak, np.abs(torque), out=self.peak)
         self.last_above[norm >= SETTLING_THRESHOLD] = self.ticks
-        self.prev = (t, norm, norm2, weighted, torque)     # the caller hands a new torque array every tick
+        self.prev = (
+            t,
+            norm,
+            norm2,
+            weighted,
+            torque,
+        )  # the caller hands a new torque array every tick
         self.ticks += 1
 
     def result(self, period_ns: int) -> dict:
-        """Every METRIC_KEYS entry as an array over the batch; ``period_ns`` places the settling tick (t_0 = 0)."""
+        """
+        Every METRIC_KEYS entry as an array over the batch;
+        ``period_ns`` places the settling tick (t_0 = 0).
+        """
         count = self.ticks
         settled = self.last_above + 1
-        settling = np.where(self.last_above == count - 1, np.nan, settled * period_ns / 1e9)   # t_k = k h
+        settling = np.where(
+            self.last_above == count - 1, np.nan, settled * period_ns / 1e9
+        )  # t_k = k h
         return {
             'rms_error': np.sqrt(self.sum_norm2 / count),
-            'iae': self.iae.copy(), 'ise': self.ise.copy(), 'itae': self.itae.copy(),
+            'iae': self.iae.copy(),
+            'ise': self.ise.copy(),
+            'itae': self.itae.copy(),
             'max_abs_error': self.max_abs.copy(),
             'final_error_norm': self.prev[1].copy(),
             'settling_time': settling,
@@ -190,7 +252,10 @@ class StreamingMetrics:
 
 
 def _metric_dicts(arrays: dict, size: int) -> list:
-    """Per-instance metric dicts (the shape of ``compute_metrics``) from ``StreamingMetrics.result`` arrays."""
+    """
+    Per-instance metric dicts (the shape of ``compute_metrics``) from ``StreamingMetrics.result``
+    arrays.
+    """
     rows = []
     for i in range(size):
         row = {}
@@ -210,15 +275,15 @@ def _metric_dicts(arrays: dict, size: int) -> list:
 class BatchResult:
     """What ``run_batch`` returns, in the order of the instances given."""
 
-    instances: list               #: the ``Instance`` objects
-    mass_scales: np.ndarray       #: (B,) the effective true mass scales
-    values: list                  #: per instance, the controller's validated constants (defaults included)
-    time: np.ndarray              #: t_k [s], (N+1,)
-    metrics: list                 #: one ``compute_metrics``-shaped dict per instance
-    finite: np.ndarray            #: (B,) bool: the state stayed finite (else its metrics are meaningless)
-    saturated: np.ndarray         #: (B,) ticks at which the torque limit clamped the command
-    wall_time: float              #: seconds spent integrating (controllers, plant, metrics)
-    record: RunRecord | None = None   #: with record=True: every run, (B, N+1, 3); else None
+    instances: list  #: the ``Instance`` objects
+    mass_scales: np.ndarray  #: (B,) the effective true mass scales
+    values: list  #: per instance, the controller's validated constants (defaults included)
+    time: np.ndarray  #: t_k [s], (N+1,)
+    metrics: list  #: one ``compute_metrics``-shaped dict per instance
+    finite: np.ndarray  #: (B,) bool: the state stayed finite (else its metrics are meaningless)
+    saturated: np.ndarray  #: (B,) ticks at which the torque limit clamped the command
+    wall_time: float  #: seconds spent integrating (controllers, plant, metrics)
+    record: RunRecord | None = None  #: with record=True: every run, (B, N+1, 3); else None
 
     @property
     def plant_steps_per_s(self) -> float:
@@ -226,14 +291,29 @@ class BatchResult:
         return len(self.instances) * (len(self.time) - 1) / self.wall_time
 
     def rows(self) -> list:
-        """One dict per instance: controller, mode, k, c (the values used, defaults included), mass_scale (the
-        effective one), finite, saturated and the metrics (non-finite values as None)."""
+        """
+        One dict per instance: controller, mode, k, c (the values used, defaults included),
+        mass_scale (the effective one), finite, saturated and the metrics (non-finite values as
+        None).
+        """
         rows = []
         for instance, scale, values, metrics, finite, saturated in zip(
-                self.instances, self.mass_scales, self.values, self.metrics, self.finite, self.saturated):
-            row = {'controller': instance.controller, 'mode': values.get('mode'), 'k': values.get('k'),
-                   'c': values.get('c'), 'mass_scale': float(scale), 'finite': bool(finite),
-                   'saturated': int(saturated)}
+            self.instances,
+            self.mass_scales,
+            self.values,
+            self.metrics,
+            self.finite,
+            self.saturated,
+        ):
+            row = {
+                'controller': instance.controller,
+                'mode': values.get('mode'),
+                'k': values.get('k'),
+                'c': values.get('c'),
+                'mass_scale': float(scale),
+                'finite': bool(finite),
+                'saturated': int(saturated),
+            }
             rows.append(row | {key: _finite_or_none(value) for key, value in metrics.items()})
         return rows
 
@@ -249,8 +329,10 @@ def _controllers(scenario, instances) -> list:
     built, result = {}, []
     for instance in instances:
         if instance.controller not in BATCH_CONTROLLERS:
-            raise ValueError(f"the batch engine runs {', '.join(BATCH_CONTROLLERS)} controllers, "
-                             f'not {instance.controller!r}')
+            raise ValueError(
+                f'the batch engine runs {", ".join(BATCH_CONTROLLERS)} controllers, not '
+                f'{instance.controller!r}'
+            )
         key = (instance.controller, tuple(sorted(instance.params.items())))
         if key not in built:
             built[key] = make_controller(instance.controller, scenario, **instance.params)
@@ -259,7 +341,10 @@ def _controllers(scenario, instances) -> list:
 
 
 def _step(acceleration, X, torque, t0: float, h: float, substeps: int):
-    """``Plant.step`` for a (6, B) state: ``rk4_step`` on its six rows (each a (B,) array) under the held torque."""
+    """
+    ``Plant.step`` for a (6, B) state: ``rk4_step`` on its six
+    rows (each a (B,) array) under the held torque.
+    """
     tau1, tau2, tau3 = torque
 
     def derivative(t, x):
@@ -271,15 +356,24 @@ def _step(acceleration, X, torque, t0: float, h: float, substeps: int):
     return np.stack(state)
 
 
-def _run_chunk(scenario, masses, groups, limits, time_axis, record, progress=None, done=0,
-               total=0):
-    """(StreamingMetrics.result arrays, finite (B,), saturated (B,), the chunk's RunRecord or
-    None) of the instances of true masses ``masses`` x nominal, ticks at ``time_axis`` [s]."""
+def _run_chunk(
+    scenario, masses, groups, limits, time_axis, record, progress=None, done=0, total=0
+):
+    """
+    (StreamingMetrics.result arrays, finite (B,), saturated (B,), the chunk's RunRecord or
+    None) of the instances of true masses ``masses`` x nominal, ticks at ``time_axis`` [s].
+    """
     size, count = len(masses), len(time_axis)
     nominal = scenario.nominal
-    J13, m2, m3 = nominal.J13 * masses, nominal.m2 * masses, nominal.m3 * masses   # ManipulatorParameters.scaled
-    plant = Manipulator(LumpedParameters(J13=J13, radial_mass=m2 + 4.0 * m3, m3=m3, g=nominal.g),
-                        scenario.plant.disturbances)
+    J13, m2, m3 = (
+        nominal.J13 * masses,
+        nominal.m2 * masses,
+        nominal.m3 * masses,
+    )  # ManipulatorParameters.scaled
+    plant = Manipulator(
+        LumpedParameters(J13=J13, radial_mass=m2 + 4.0 * m3, m3=m3, g=nominal.g),
+        scenario.plant.disturbances,
+    )
     X = np.empty((6, size))
     X[:3], X[3:] = scenario.q0[:, None], scenario.dq0[:, None]
     limit = np.asarray(limits.torque_limit, dtype=float)[:, None]
@@ -298,7 +392,9 @@ def _run_chunk(scenario, masses, groups, limits, time_axis, record, progress=Non
         else:
             torque = np.empty((3, size))
             for columns, controller in groups:
-                torque[:, columns] = controller.torque(t, q[:, columns], dq[:, columns], q_d, dq_d, ddq_d)
+                torque[:, columns] = controller.torque(
+                    t, q[:, columns], dq[:, columns], q_d, dq_d, ddq_d
+                )
         metrics.update(t, q_d - q, torque)
         if record:
             for name, value in zip(recorded, (q, dq, q_d, dq_d, ddq_d, torque)):
@@ -310,13 +406,22 @@ def _run_chunk(scenario, masses, groups, limits, time_axis, record, progress=Non
         if progress is not None and k % 1000 == 0:
             progress(done + size * k, total)
     finite = np.all(np.isfinite(X), axis=0)
-    chunk_record = None if not record else RunRecord(
-        time=time_axis, **{name: values.transpose(2, 0, 1) for name, values in recorded.items()})
+    chunk_record = (
+        None
+        if not record
+        else RunRecord(
+            time=time_axis,
+            **{name: values.transpose(2, 0, 1) for name, values in recorded.items()},
+        )
+    )
     return metrics.result(scenario.period_ns), finite, saturated, chunk_record
 
 
 def _chunk_groups(scenario, controllers, keys, members) -> list:
-    """(columns, batched controller) for each run of equal (controller, mode) keys in ``members``."""
+    """
+    (columns, batched controller) for each run of equal
+    (controller, mode) keys in ``members``.
+    """
     groups, first = [], 0
     while first < len(members):
         last = first
@@ -329,15 +434,28 @@ def _chunk_groups(scenario, controllers, keys, members) -> list:
 
 
 def _worker_ready(pause: float) -> int:
-    """A pool worker's first task: this module is imported by then; the pause keeps the task off other workers."""
+    """
+    A pool worker's first task: this module is imported by then;
+    the pause keeps the task off other workers.
+    """
     time.sleep(pause)
     import os
+
     return os.getpid()
 
 
-def run_batch(scenario, instances, record: bool = False, limits: SafetyLimits = SafetyLimits(),
-              chunk: int = DEFAULT_CHUNK, progress=None, workers: int = 1) -> BatchResult:
-    """Integrate every instance of ``instances`` (see ``Instance``, ``grid``, ``sample``) on ``scenario``.
+def run_batch(
+    scenario,
+    instances,
+    record: bool = False,
+    limits: SafetyLimits = SafetyLimits(),
+    chunk: int = DEFAULT_CHUNK,
+    progress=None,
+    workers: int = 1,
+) -> BatchResult:
+    """
+    Integrate every instance of ``instances`` (see ``Instance``, ``grid``, ``sample``) on
+    ``scenario``.
 
     ``record`` keeps every tick of every instance as the result's ``record``, a RunRecord with
     (B, N+1, 3) signals (memory 6 x B x (N+1) x 3 floats: for small batches), and takes the
@@ -354,9 +472,14 @@ def run_batch(scenario, instances, record: bool = False, limits: SafetyLimits = 
         if isinstance(value, bool) or int(value) != value or value < 1:
             raise ValueError(f'{name} must be a positive integer, got {value!r}')
     default_scale = float(scenario.config['true_mass_scale'])
-    scales = np.array([default_scale if i.mass_scale is None else float(i.mass_scale) for i in instances])
+    scales = np.array(
+        [default_scale if i.mass_scale is None else float(i.mass_scale) for i in instances]
+    )
     if not (np.all(np.isfinite(scales)) and np.all(scales > 0)):
-        raise ValueError(f'mass scales must be positive finite numbers, got {scales[~(scales > 0)][:3].tolist()}')
+        raise ValueError(
+            'mass scales must be positive finite numbers, got '
+            f'{scales[~(scales > 0)][:3].tolist()}'
+        )
     controllers = _controllers(scenario, instances)
     # integrate grouped by (controller, mode) so that a group's instances are contiguous columns
     keys = [(c.name, c.values.get('mode', '')) for c in controllers]
@@ -368,18 +491,34 @@ def run_batch(scenario, instances, record: bool = False, limits: SafetyLimits = 
     jobs = []
     for start in range(0, size, chunk):
         members = order[start:start + chunk]
-        jobs.append((members, (scenario, scales[members], _chunk_groups(scenario, controllers, keys, members),
-                               limits, time_axis, record)))
+        jobs.append(
+            (
+                members,
+                (
+                    scenario,
+                    scales[members],
+                    _chunk_groups(scenario, controllers, keys, members),
+                    limits,
+                    time_axis,
+                    record,
+                ),
+            )
+        )
     total = size * (count - 1)
     if workers == 1:
         started = time.perf_counter()
-        outputs = [_run_chunk(*job, progress, start * (count - 1), total)
-                   for start, (_, job) in zip(range(0, size, chunk), jobs)]
+        outputs = [
+            _run_chunk(*job, progress, start * (count - 1), total)
+            for start, (_, job) in zip(range(0, size, chunk), jobs)
+        ]
         wall_time = time.perf_counter() - started
     else:
-        import multiprocessing
         from concurrent.futures import ProcessPoolExecutor
-        with ProcessPoolExecutor(max_workers=int(workers), mp_context=multiprocessing.get_context('spawn')) as pool:
+        import multiprocessing
+
+        with ProcessPoolExecutor(
+            max_workers=int(workers), mp_context=multiprocessing.get_context('spawn')
+        ) as pool:
             list(pool.map(_worker_ready, [0.2] * int(workers)))
             started = time.perf_counter()
             futures = [pool.submit(_run_chunk, *job, None, 0, total) for _, job in jobs]
@@ -394,32 +533,50 @@ def run_batch(scenario, instances, record: bool = False, limits: SafetyLimits = 
     signals = {name: np.empty((size, count, 3)) for name in RunRecord.SIGNALS} if record else None
     for (members, _), (arrays, chunk_finite, chunk_saturated, chunk_record) in zip(jobs, outputs):
         for key, value in arrays.items():
-            metric_arrays.setdefault(key, np.empty(value.shape[:-1] + (size,)))[..., members] = value
+            metric_arrays.setdefault(key, np.empty(value.shape[:-1] + (size,)))[..., members] = (
+                value
+            )
         finite[members], saturated[members] = chunk_finite, chunk_saturated
         if record:
             for name, values in signals.items():
                 values[members] = getattr(chunk_record, name)
     batch_record = RunRecord(time=time_axis, **signals) if record else None
     metrics = batch_record.metrics() if record else _metric_dicts(metric_arrays, size)
-    return BatchResult(instances=instances, mass_scales=scales, values=[dict(c.values) for c in controllers],
-                       time=time_axis, metrics=metrics, finite=finite, saturated=saturated,
-                       wall_time=wall_time, record=batch_record)
+    return BatchResult(
+        instances=instances,
+        mass_scales=scales,
+        values=[dict(c.values) for c in controllers],
+        time=time_axis,
+        metrics=metrics,
+        finite=finite,
+        saturated=saturated,
+        wall_time=wall_time,
+        record=batch_record,
+    )
 
 
 def format_sweep_table(rows: list) -> str:
     """A plain-text table of a sweep, one line per instance (rows of ``BatchResult.rows``)."""
-    header = (f"{'mode':<11}{'k':>6}{'c':>7}{'mass':>8}  {'rms_error':>10}{'iae':>9}{'itae':>9}{'final':>10}"
-              f"{'settle_s':>9}{'peak_tau1':>10}{'torque_tv':>11}")
+    header = (
+        f'{"mode":<11}{"k":>6}{"c":>7}{"mass":>8}  '
+        f'{"rms_error":>10}{"iae":>9}{"itae":>9}{"final":>10}'
+        f'{"settle_s":>9}{"peak_tau1":>10}{"torque_tv":>11}'
+    )
     lines = [header, '-' * len(header)]
 
     def number(value, spec):
         return '-' if value is None else format(value, spec)
+
     for row in rows:
         peak = row['peak_torque'][0] if row['peak_torque'] else None
-        lines.append(f"{row['mode'] or row['controller']:<11}{number(row['k'], 'g'):>6}{number(row['c'], 'g'):>7}"
-                     f"{row['mass_scale']:>8.4g}  {number(row['rms_error'], '.5f'):>10}{number(row['iae'], '.4f'):>9}"
-                     f"{number(row['itae'], '.4f'):>9}{number(row['final_error_norm'], '.5f'):>10}"
-                     f"{number(row['settling_time'], '.3f'):>9}{number(peak, '.4g'):>10}"
-                     f"{number(row['torque_total_variation'], '.4g'):>11}"
-                     + ('' if row['finite'] else '  diverged'))
+        lines.append(
+            f'{row["mode"] or row["controller"]:<11}'
+            f'{number(row["k"], "g"):>6}{number(row["c"], "g"):>7}'
+            f'{row["mass_scale"]:>8.4g}  '
+            f'{number(row["rms_error"], ".5f"):>10}{number(row["iae"], ".4f"):>9}'
+            f'{number(row["itae"], ".4f"):>9}{number(row["final_error_norm"], ".5f"):>10}'
+            f'{number(row["settling_time"], ".3f"):>9}{number(peak, ".4g"):>10}'
+            f'{number(row["torque_total_variation"], ".4g"):>11}'
+            + ('' if row['finite'] else '  diverged')
+        )
     return '\n'.join(lines)

@@ -1,25 +1,28 @@
-"""``cyl``: run, compare and analyse controllers of the cylindrical manipulator.
+"""
+``cyl``: run, compare and analyse controllers of the cylindrical manipulator.
 
-    cyl run --controller robust --mode sign --scenario paper --out out/run    (through the ROS 2 graph)
-    cyl run --offline --controller pid                                        (ROS-free engine)
-    cyl paper --out out/paper          (the paper's series, recorded: bags, figures, metrics.json, report.md)
+    cyl run --controller robust --mode sign --scenario paper --out out/run   (the ROS 2 graph)
+    cyl run --offline --controller pid                                       (ROS-free engine)
+    cyl paper --out out/paper    (the paper's series, recorded: bags, figures, metrics, report)
     cyl analyze out/paper/bags/* --out out/analysis
     cyl replay out/paper/bags/robust --rate 2
 
-Every subcommand has --help. Bad input (unknown controller, scenario key, parameter value) prints one line and
-exits with status 2.
+Every subcommand has --help. Bad input (unknown controller, scenario key, parameter value) prints
+one line and exits with status 2.
 """
+
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
+import sys
 
 from cyl_sim.scenario import ScenarioError
 
 from .controllers import CONTROLLERS
 from .controllers.robust import MODES
-from .experiments import PAPER_SERIES, RunSpec, format_table, run_spec_offline, write_metrics
+from .experiments import format_table, PAPER_SERIES, run_spec_offline, RunSpec, write_metrics
+
 
 EXIT_USAGE = 2
 
@@ -35,9 +38,14 @@ def _parameter(text: str):
 
 
 def _add_common(parser):
-    parser.add_argument('--offline', action='store_true',
-                        help='run the ROS-free engine instead of the ROS 2 node graph')
-    parser.add_argument('--duration', type=float, metavar='S', help='override the scenario duration [s]')
+    parser.add_argument(
+        '--offline',
+        action='store_true',
+        help='run the ROS-free engine instead of the ROS 2 node graph',
+    )
+    parser.add_argument(
+        '--duration', type=float, metavar='S', help='override the scenario duration [s]'
+    )
     parser.add_argument('--out', type=Path, metavar='DIR', help='write DIR/metrics.json')
 
 
@@ -45,59 +53,132 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog='cyl', description=__doc__.split('\n\n')[0])
     commands = parser.add_subparsers(dest='command', required=True, metavar='COMMAND')
 
-    run = commands.add_parser('run', help='one closed-loop run; prints its metrics',
-                              description='Run one controller on a scenario and print (and write) its metrics.')
+    run = commands.add_parser(
+        'run',
+        help='one closed-loop run; prints its metrics',
+        description='Run one controller on a scenario and print (and write) its metrics.',
+    )
     run.add_argument('--controller', required=True, choices=list(CONTROLLERS))
-    run.add_argument('--mode', choices=MODES, help='robust controller switching mode (default: linear)')
-    run.add_argument('--scenario', default='paper', metavar='paper|nominal|FILE.yaml',
-                     help='scenario name or YAML file merged over paper (default: paper)')
-    run.add_argument('--param', type=_parameter, action='append', default=[], metavar='NAME=VALUE',
-                     help='override a controller parameter, e.g. --param k=2 (repeatable)')
+    run.add_argument(
+        '--mode', choices=MODES, help='robust controller switching mode (default: linear)'
+    )
+    run.add_argument(
+        '--scenario',
+        default='paper',
+        metavar='paper|nominal|FILE.yaml',
+        help='scenario name or YAML file merged over paper (default: paper)',
+    )
+    run.add_argument(
+        '--param',
+        type=_parameter,
+        action='append',
+        default=[],
+        metavar='NAME=VALUE',
+        help='override a controller parameter, e.g. --param k=2 (repeatable)',
+    )
     _add_common(run)
 
     paper = commands.add_parser(
-        'paper', help="the paper's whole series of runs: bags, figures, metrics.json, report.md",
-        description="Run the paper's series (Figs. 1-10) through the ROS 2 graph with the recorder, one bag per "
-                    'run in DIR/bags, and write DIR/metrics.json, DIR/fig01..fig10_*.png and DIR/report.md from '
-                    'the bags; --offline uses the engine (no bags). Prints the comparison table.')
+        'paper',
+        help="the paper's whole series of runs: bags, figures, metrics.json, report.md",
+        description="Run the paper's series (Figs. 1-10) through the ROS 2 graph with the "
+                    'recorder, one bag per run in DIR/bags, and write DIR/metrics.json, '
+                    'DIR/fig01..fig10_*.png and DIR/report.md from the bags; --offline uses the '
+                    'engine (no bags). Prints the comparison table.',
+    )
     _add_common(paper)
     paper.set_defaults(out=Path('out/paper'))
 
-    analyze = commands.add_parser('analyze', help='metrics and plots of recorded bags (no ROS needed)',
-                                  description='Read bags, join state, desired and command by stamp, and write '
-                                              'DIR/metrics.json and per-bag PNG plots.')
-    analyze.add_argument('bags', nargs='+', type=Path, metavar='BAG', help='bag directory or .mcap file')
-    analyze.add_argument('--out', type=Path, metavar='DIR', default=Path('out/analysis'),
-                         help='output directory (default: out/analysis)')
+    analyze = commands.add_parser(
+        'analyze',
+        help='metrics and plots of recorded bags (no ROS needed)',
+        description='Read bags, join state, desired and command by stamp, and write '
+        'DIR/metrics.json and per-bag PNG plots.',
+    )
+    analyze.add_argument(
+        'bags', nargs='+', type=Path, metavar='BAG', help='bag directory or .mcap file'
+    )
+    analyze.add_argument(
+        '--out',
+        type=Path,
+        metavar='DIR',
+        default=Path('out/analysis'),
+        help='output directory (default: out/analysis)',
+    )
 
-    replay = commands.add_parser('replay', help='republish a bag with its original timing (and /clock)',
-                                 description='Republish a recorded bag on the ROS 2 graph with its original timing; '
-                                             'its /clock drives nodes that use simulation time.')
+    replay = commands.add_parser(
+        'replay',
+        help='republish a bag with its original timing (and /clock)',
+        description='Republish a recorded bag on the ROS 2 graph with its original timing; its '
+        '/clock drives nodes that use simulation time.',
+    )
     replay.add_argument('bag', type=Path, metavar='BAG', help='bag directory or .mcap file')
     replay.add_argument('--rate', type=float, default=1.0, help='speed factor (default: 1)')
-    replay.add_argument('--topics', nargs='+', metavar='TOPIC', help='topics to replay (default: all)')
+    replay.add_argument(
+        '--topics', nargs='+', metavar='TOPIC', help='topics to replay (default: all)'
+    )
     sweep = commands.add_parser(
-        'sweep', help='many robust-controller runs integrated together (batch engine); one metrics table',
-        description='Run the robust controller on every combination of mode, k, c and true mass scale at once '
-                    '(cyl_control.batch: vectorised over the instances, each equal to its offline run) and print '
-                    'one metrics table; --out DIR writes DIR/sweep.json = {"scenario": ..., "rows": [{mode, k, c, '
-                    'mass_scale, ..., metrics}]}. Mass scales come from --mass-scale, or --samples N random ones '
-                    'uniform in --mass-range (seeded by --seed), or else the scenario\'s true_mass_scale.')
-    sweep.add_argument('--scenario', default='paper', metavar='paper|nominal|FILE.yaml',
-                       help='scenario name or YAML file merged over paper (default: paper)')
-    sweep.add_argument('--mode', nargs='+', choices=MODES, default=['linear'], metavar='M',
-                       help=f"switching mode(s): {', '.join(MODES)} (default: linear)")
-    sweep.add_argument('--k', nargs='+', type=float, metavar='K', help='robust gain(s) k (default: 1)')
-    sweep.add_argument('--c', nargs='+', type=float, metavar='C', help='sliding surface slope(s) c (default: 15)')
-    sweep.add_argument('--mass-scale', nargs='+', type=float, metavar='S',
-                       help='true mass scale(s): J13, m2, m3 = S x nominal')
-    sweep.add_argument('--samples', type=int, metavar='N', help='N random mass scales instead of --mass-scale')
-    sweep.add_argument('--seed', type=int, default=0, metavar='SEED', help='seed of --samples (default: 0)')
-    sweep.add_argument('--mass-range', nargs=2, type=float, default=[0.8, 1.2], metavar=('LOW', 'HIGH'),
-                       help='range of the --samples mass scales (default: 0.8 1.2)')
-    sweep.add_argument('--duration', type=float, metavar='S', help='override the scenario duration [s]')
-    sweep.add_argument('--workers', type=int, default=1, metavar='N',
-                       help='processes integrating chunks of the batch in parallel (default: 1)')
+        'sweep',
+        help='many robust-controller runs integrated together (batch engine); one metrics table',
+        description='Run the robust controller on every combination of mode, k, c and true mass '
+                    'scale at once (cyl_control.batch: vectorised over the instances, each equal '
+                    'to its offline run) and print one metrics table; --out DIR writes '
+                    'DIR/sweep.json = {"scenario": ..., "rows": [{mode, k, c, mass_scale, ..., '
+                    'metrics}]}. Mass scales come from --mass-scale, or --samples N random ones '
+                    "uniform in --mass-range (seeded by --seed), or else the scenario's "
+                    'true_mass_scale.',
+    )
+    sweep.add_argument(
+        '--scenario',
+        default='paper',
+        metavar='paper|nominal|FILE.yaml',
+        help='scenario name or YAML file merged over paper (default: paper)',
+    )
+    sweep.add_argument(
+        '--mode',
+        nargs='+',
+        choices=MODES,
+        default=['linear'],
+        metavar='M',
+        help=f'switching mode(s): {", ".join(MODES)} (default: linear)',
+    )
+    sweep.add_argument(
+        '--k', nargs='+', type=float, metavar='K', help='robust gain(s) k (default: 1)'
+    )
+    sweep.add_argument(
+        '--c', nargs='+', type=float, metavar='C', help='sliding surface slope(s) c (default: 15)'
+    )
+    sweep.add_argument(
+        '--mass-scale',
+        nargs='+',
+        type=float,
+        metavar='S',
+        help='true mass scale(s): J13, m2, m3 = S x nominal',
+    )
+    sweep.add_argument(
+        '--samples', type=int, metavar='N', help='N random mass scales instead of --mass-scale'
+    )
+    sweep.add_argument(
+        '--seed', type=int, default=0, metavar='SEED', help='seed of --samples (default: 0)'
+    )
+    sweep.add_argument(
+        '--mass-range',
+        nargs=2,
+        type=float,
+        default=[0.8, 1.2],
+        metavar=('LOW', 'HIGH'),
+        help='range of the --samples mass scales (default: 0.8 1.2)',
+    )
+    sweep.add_argument(
+        '--duration', type=float, metavar='S', help='override the scenario duration [s]'
+    )
+    sweep.add_argument(
+        '--workers',
+        type=int,
+        default=1,
+        metavar='N',
+        help='processes integrating chunks of the batch in parallel (default: 1)',
+    )
     sweep.add_argument('--out', type=Path, metavar='DIR', help='write DIR/sweep.json')
     return parser
 
@@ -109,6 +190,7 @@ def _scenario_overrides(args) -> dict:
 def _run_rows(specs, args) -> list:
     if not args.offline:
         from .graph import run_spec_graph
+
         runner = run_spec_graph
     else:
         runner = run_spec_offline
@@ -136,17 +218,22 @@ def _run(args) -> int:
 
 def _paper(args) -> int:
     from .pipeline import paper
+
     specs = list(PAPER_SERIES)
-    specs[0].build(_scenario_overrides(args))       # a bad --duration fails here, before any run
+    specs[0].build(_scenario_overrides(args))  # a bad --duration fails here, before any run
     rows = paper(args.out, _scenario_overrides(args), specs, offline=args.offline)
     print(format_table(rows))
-    print(f'wrote {args.out}/metrics.json, report.md and {len(list(args.out.glob("fig*.png")))} figures')
+    print(
+        f'wrote {args.out}/metrics.json, report.md and {len(list(args.out.glob("fig*.png")))} '
+        'figures'
+    )
     return 0
 
 
 def _analyze(args) -> int:
     from .analysis import analyze_bag
     from .report import run_figures
+
     rows = []
     for bag in args.bags:
         if not bag.exists():
@@ -161,10 +248,14 @@ def _analyze(args) -> int:
 
 def _replay(args) -> int:
     from cyl_msgs_util.player_node import replay
+
     if not args.rate > 0:
         raise ValueError(f'--rate must be positive, got {args.rate}')
     counts = replay(args.bag, args.rate, args.topics)
-    print(f"replayed {sum(counts.values())} messages: {', '.join(f'{t} {n}' for t, n in counts.items())}")
+    print(
+        f'replayed {sum(counts.values())} messages: '
+        f'{", ".join(f"{t} {n}" for t, n in counts.items())}'
+    )
     return 0
 
 
@@ -175,6 +266,7 @@ def _sweep(args) -> int:
     from cyl_sim.scenario import load_scenario
 
     from .batch import format_sweep_table, grid, run_batch, sample
+
     scenario = load_scenario(args.scenario)
     if args.duration is not None:
         scenario = load_scenario(scenario.config | {'duration': args.duration})
@@ -189,16 +281,25 @@ def _sweep(args) -> int:
         instances = grid(args.mass_scale or [None], k, c, mode)
     started, reported = time.perf_counter(), [-1]
 
-    def progress(done, total):           # first called once the instances are validated
+    def progress(done, total):  # first called once the instances are validated
         percent = 100 * done // total
         if reported[0] < 0 or percent >= reported[0] + 10:
             reported[0] = percent
-            print(f'sweep: {len(instances)} instances x {scenario.num_ticks} ticks of {scenario.name}: '
-                  f'{percent} %', file=sys.stderr, flush=True)
+            print(
+                f'sweep: {len(instances)} instances x {scenario.num_ticks} ticks of '
+                f'{scenario.name}: {percent} %',
+                file=sys.stderr,
+                flush=True,
+            )
+
     result = run_batch(scenario, instances, progress=progress, workers=args.workers)
     rows = result.rows()
-    print(f'sweep: done in {time.perf_counter() - started:.1f} s ({result.plant_steps_per_s:.3g} plant steps/s)',
-          file=sys.stderr, flush=True)
+    print(
+        f'sweep: done in {time.perf_counter() - started:.1f} s ({result.plant_steps_per_s:.3g} '
+        'plant steps/s)',
+        file=sys.stderr,
+        flush=True,
+    )
     print(format_sweep_table(rows))
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)

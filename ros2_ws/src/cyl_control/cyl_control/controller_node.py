@@ -1,18 +1,37 @@
-"""Controller node shell: hosts any controller of ``cyl_control.controllers`` on /joint_states -> /joint_commands.
-
-Each executable (``robust_controller``, ``pid_controller``, ``fopid_controller``, ``adaptive_optimal_controller``)
-is this node with its ``controller`` parameter preset; ``controller_host`` starts with the robust controller.
-Every controller constant is the parameter ``<controller>.<name>`` (e.g. ``robust.mode``, ``pid.kp``), declared
-with its description and range. Setting ``controller`` or a gain of the active controller at run time hands over
-to the new controller bumplessly (``cyl_control.switching``); an invalid value is refused with the reason.
-
-A state is answered with the desired for its stamp from /desired, or the latest earlier desired when it is at most
-``desired_tolerance`` s older; otherwise the state waits for its desired and a diagnostic says so. A repeated
-state (the plant re-publishing) gets the same command again without recomputing. A state that is not finite or
-does not name joint1..3 gets no command, only a diagnostic; no exception escapes a callback.
 """
+Controller node shell: hosts any controller of ``cyl_control.controllers`` on /joint_states ->
+/joint_commands.
+
+Each executable (``robust_controller``, ``pid_controller``, ``fopid_controller``,
+``adaptive_optimal_controller``) is this node with its ``controller`` parameter preset;
+``controller_host`` starts with the robust controller. Every controller constant is the parameter
+``<controller>.<name>`` (e.g. ``robust.mode``, ``pid.kp``), declared with its description and
+range. Setting ``controller`` or a gain of the active controller at run time hands over to the new
+controller bumplessly (``cyl_control.switching``); an invalid value is refused with the reason.
+
+A state is answered with the desired for its stamp from /desired, or the latest earlier desired
+when it is at most ``desired_tolerance`` s older; otherwise the state waits for its desired and a
+diagnostic says so. A repeated state (the plant re-publishing) gets the same command again without
+recomputing. A state that is not finite or does not name joint1..3 gets no command, only a
+diagnostic; no exception escapes a callback.
+"""
+
 from __future__ import annotations
 
+from cyl_msgs_util import qos
+from cyl_msgs_util.conversions import desired_points, joint_state_arrays, joint_state_msg
+from cyl_msgs_util.node_support import (
+    ConfigurationError,
+    declare_parameters,
+    declare_settings,
+    Diagnostics,
+    guarded,
+    on_sim_time,
+    run_node,
+)
+from cyl_msgs_util.parameters import package_schema
+from cyl_sim.integrator import seconds
+from cyl_sim.scenario_parameters import declare_scenario
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.exceptions import ParameterUninitializedException
@@ -20,17 +39,10 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
-from cyl_msgs_util import qos
-from cyl_msgs_util.conversions import desired_points, joint_state_arrays, joint_state_msg
-from cyl_msgs_util.node_support import (ConfigurationError, Diagnostics, declare_parameters,
-                                        declare_settings, guarded, on_sim_time, run_node)
-from cyl_msgs_util.parameters import package_schema
-from cyl_sim.integrator import seconds
-from cyl_sim.scenario_parameters import declare_scenario
-
-from .controllers import CONTROLLERS, controller_class
+from .controllers import controller_class, CONTROLLERS
 from .desired_buffer import DesiredBuffer
 from .switching import BumplessSwitch
+
 
 CONTROLLER_NODE_PARAMETERS = package_schema('cyl_control', 'controller_node')
 
@@ -45,27 +57,38 @@ class ControllerNode(Node):
         self.controller_name = self.settings.controller
         self.desired = DesiredBuffer(round(1e9 * self.settings.desired_tolerance))
         for name, cls in CONTROLLERS.items():
-            declare_parameters(self, cls.schema, prefix=name)   # no default: derived, left unset
+            declare_parameters(self, cls.schema, prefix=name)  # no default: derived, left unset
         try:
-            self.switch = BumplessSwitch(self.build(self.controller_name, {}),
-                                         self.settings.handover_time)
+            self.switch = BumplessSwitch(
+                self.build(self.controller_name, {}), self.settings.handover_time
+            )
         except ValueError as error:
             raise ConfigurationError(str(error)) from None
         self.pending_state = None
-        self.last_answer = None      # (stamp, command message)
+        self.last_answer = None  # (stamp, command message)
         self.publisher = self.create_publisher(JointState, qos.JOINT_COMMANDS, qos.CONTROL_QOS)
         self.diagnostics = Diagnostics(self)
-        self.create_subscription(JointState, qos.JOINT_STATES, guarded(self, self.on_state), qos.CONTROL_QOS)
-        self.create_subscription(JointTrajectory, qos.DESIRED, guarded(self, self.on_desired), qos.DESIRED_QOS)
+        self.create_subscription(
+            JointState, qos.JOINT_STATES, guarded(self, self.on_state), qos.CONTROL_QOS
+        )
+        self.create_subscription(
+            JointTrajectory, qos.DESIRED, guarded(self, self.on_desired), qos.DESIRED_QOS
+        )
         self.add_on_set_parameters_callback(self.on_set_parameters)
 
     def build(self, name: str, changes: dict):
-        """A controller ``name`` from its declared parameters with ``changes`` (``<name>.<param>``: value); unset
-        parameters take the controller's scenario-derived defaults."""
+        """
+        A controller ``name`` from its declared parameters with ``changes`` (``<name>.<param>``:
+        value); unset parameters take the controller's scenario-derived defaults.
+        """
         cls = controller_class(name)
-        values = {p: changes.get(f'{name}.{p}', self.parameter_value(f'{name}.{p}'))
-                  for p in cls.schema.names}
-        return cls.from_scenario(self.scenario, **{key: value for key, value in values.items() if value is not None})
+        values = {
+            p: changes.get(f'{name}.{p}', self.parameter_value(f'{name}.{p}'))
+            for p in cls.schema.names
+        }
+        return cls.from_scenario(
+            self.scenario, **{key: value for key, value in values.items() if value is not None}
+        )
 
     def parameter_value(self, name: str):
         """The parameter's value, None while it is unset."""
@@ -79,12 +102,18 @@ class ControllerNode(Node):
         name = changes.get('controller', self.controller_name)
         try:
             touched = {key.split('.')[0] for key in changes if '.' in key} | {name}
-            built = {controller: self.build(controller, changes) for controller in touched if controller in CONTROLLERS}
+            built = {
+                controller: self.build(controller, changes)
+                for controller in touched
+                if controller in CONTROLLERS
+            }
             if name not in built:
-                raise ValueError(f"controller must be one of {', '.join(CONTROLLERS)}, got {name!r}")
+                raise ValueError(
+                    f'controller must be one of {", ".join(CONTROLLERS)}, got {name!r}'
+                )
         except ValueError as error:
             return SetParametersResult(successful=False, reason=str(error))
-        if 'handover_time' in changes:      # its range (>= 0) is checked by rclpy from the descriptor
+        if 'handover_time' in changes:  # its range (>= 0) is checked by rclpy from the descriptor
             self.switch.handover_time = changes['handover_time']
         if name != self.controller_name or any(key.startswith(name + '.') for key in changes):
             self.switch.switch(built[name])
@@ -103,19 +132,29 @@ class ControllerNode(Node):
             stamp, q, dq, _ = joint_state_arrays(msg)
         except ValueError as error:
             return self.warn(f'state refused: {error}')
-        if q.shape != (3,) or dq.shape != (3,) or not (np.isfinite(q).all() and np.isfinite(dq).all()):
-            return self.warn(f'state at t = {seconds(stamp):g} s refused: position and velocity must be 3 finite '
-                             f'numbers, got {q.tolist()}, {dq.tolist()}')
+        if (
+            q.shape != (3,)
+            or dq.shape != (3,)
+            or not (np.isfinite(q).all() and np.isfinite(dq).all())
+        ):
+            return self.warn(
+                f'state at t = {seconds(stamp):g} s refused: position and velocity must be 3 '
+                f'finite numbers, got {q.tolist()}, {dq.tolist()}'
+            )
         if self.last_answer is not None and self.last_answer[0] == stamp:
             self.publisher.publish(self.last_answer[1])
             return
         desired = self.desired.at(stamp)
         if desired is None:
             self.pending_state = msg
-            return self.warn(f'no desired within {self.desired.tolerance_ns / 1e9:g} s of t = '
-                             f'{seconds(stamp):g} s; waiting for /desired')
+            return self.warn(
+                f'no desired within {self.desired.tolerance_ns / 1e9:g} s of t = '
+                f'{seconds(stamp):g} s; waiting for /desired'
+            )
         self.pending_state = None
-        command = joint_state_msg(stamp, effort=self.switch.compute(seconds(stamp), q, dq, *desired))
+        command = joint_state_msg(
+            stamp, effort=self.switch.compute(seconds(stamp), q, dq, *desired)
+        )
         self.last_answer = (stamp, command)
         self.publisher.publish(command)
 
@@ -128,10 +167,13 @@ class ControllerNode(Node):
 def _main_for(controller: str, node_name: str | None = None):
     def main(args=None):
         class Preset(ControllerNode):
+
             def __init__(self, **options):
                 super().__init__(controller, node_name, **options)
+
         Preset.__name__ = node_name or f'{controller}_controller'
         raise SystemExit(run_node(Preset, args))
+
     return main
 
 

@@ -1,9 +1,13 @@
-"""The controller's store of desired points, ROS-free: (q_d, dq_d, ddq_d) by stamp, looked up per state.
-
-Points arrive in time order (/desired windows are published ahead, in sequence). A state stamped t gets the point
-stamped t, or else the latest earlier point when it is at most ``tolerance_ns`` older; points before the latest
-earlier one are dropped as the states move on, so the store holds about a window.
 """
+The controller's store of desired points, ROS-free: (q_d, dq_d, ddq_d) by stamp, looked up per
+state.
+
+Points arrive in time order (/desired windows are published ahead, in sequence). A state stamped t
+gets the point stamped t, or else the latest earlier point when it is at most ``tolerance_ns``
+older; points before the latest earlier one are dropped as the states move on, so the store holds
+about a window.
+"""
+
 from __future__ import annotations
 
 
@@ -11,8 +15,10 @@ class DesiredBuffer:
     """Desired points keyed by stamp [ns], in arrival order."""
 
     def __init__(self, tolerance_ns: int):
-        self.tolerance_ns = tolerance_ns   #: oldest point still used for a state without its own [ns]
-        self._points = {}                  # stamp [ns] -> (q_d, dq_d, ddq_d); insertion order is time order
+        self.tolerance_ns = (
+            tolerance_ns  #: oldest point still used for a state without its own [ns]
+        )
+        self._points = {}  # stamp [ns] -> (q_d, dq_d, ddq_d); insertion order is time order
 
     def __len__(self) -> int:
         return len(self._points)
@@ -26,8 +32,10 @@ class DesiredBuffer:
         return stamp in self._points
 
     def at(self, stamp: int):
-        """(q_d, dq_d, ddq_d) for a state at ``stamp`` [ns], or None; drops the points older than the one
-        used (or than the latest earlier one)."""
+        """
+        (q_d, dq_d, ddq_d) for a state at ``stamp`` [ns], or None; drops the points older than the
+        one used (or than the latest earlier one).
+        """
         earlier = []
         for point_stamp in self._points:
             if point_stamp >= stamp:

@@ -1,26 +1,28 @@
-"""Offline engine: a scenario's closed loop with one controller, no ROS.
-
-Tick k = 0..N at t_k = k h: the plant's state (q_k, dq_k) and the desired at t_k go to the controller, its torque
-tau_k, clamped to the plant's torque limits (``cyl_sim.safety``), is held over [t_k, t_k+1) (zero-order hold, RK4).
-tau_N is computed for the metrics but not applied. The ROS graph in lockstep mode performs exactly this sequence with
-the same core objects.
 """
+Offline engine: a scenario's closed loop with one controller, no ROS.
+
+Tick k = 0..N at t_k = k h: the plant's state (q_k, dq_k) and the desired at t_k go to the
+controller, its torque tau_k, clamped to the plant's torque limits (``cyl_sim.safety``), is held
+over [t_k, t_k+1) (zero-order hold, RK4). tau_N is computed for the metrics but not applied. The
+ROS graph in lockstep mode performs exactly this sequence with the same core objects.
+"""
+
 from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import ClassVar
 
-import numpy as np
-
 from cyl_sim.integrator import seconds
 from cyl_sim.safety import CommandGate, SafetyLimits
+import numpy as np
 
 from .metrics import compute_metrics
 
 
 @dataclass
 class RunRecord:
-    """Samples at every control tick k = 0..N (t_k = k h) of one run, or of a batch of B runs.
+    """
+    Samples at every control tick k = 0..N (t_k = k h) of one run, or of a batch of B runs.
 
     Axes: ``time`` is (N+1,) [s] in both cases. Every signal is (N+1, 3) (tick, joint) for one
     run and (B, N+1, 3) (instance, tick, joint) for a batch; ``batch_size`` is None, or B, and
@@ -40,14 +42,20 @@ class RunRecord:
     tau: np.ndarray
 
     def __post_init__(self):
-        """ValueError unless the tick (and batch) axes agree; the joint axis is left as given."""
+        """Raise ValueError unless the tick (and batch) axes agree (the joint axis is free)."""
         shapes = [np.shape(getattr(self, name)) for name in self.SIGNALS]
-        leading = shapes[0][:-1]            # (N+1,) or (B, N+1)
-        if np.ndim(self.time) != 1 or len(leading) not in (1, 2) \
-                or leading[-1] != len(self.time) or any(shape[:-1] != leading for shape in shapes):
+        leading = shapes[0][:-1]  # (N+1,) or (B, N+1)
+        if (
+            np.ndim(self.time) != 1
+            or len(leading) not in (1, 2)
+            or leading[-1] != len(self.time)
+            or any(shape[:-1] != leading for shape in shapes)
+        ):
             named = ', '.join(f'{name} {shape}' for name, shape in zip(self.SIGNALS, shapes))
-            raise ValueError('a record needs time (N+1,) and every signal (N+1, 3) or '
-                             f'(B, N+1, 3); got time {np.shape(self.time)}, {named}')
+            raise ValueError(
+                'a record needs time (N+1,) and every signal (N+1, 3) or (B, N+1, 3); got time '
+                f'{np.shape(self.time)}, {named}'
+            )
 
     @property
     def batch_size(self) -> int | None:
@@ -63,7 +71,7 @@ class RunRecord:
 
     @property
     def error(self) -> np.ndarray:
-        """e = q_d - q (Eq. 10), shaped as the signals."""
+        """Tracking error e = q_d - q (Eq. 10), shaped as the signals."""
         return self.q_d - self.q
 
     def metrics(self):
@@ -73,12 +81,17 @@ class RunRecord:
         return [self.instance(i).metrics() for i in range(self.batch_size)]
 
 
-def run_offline(scenario, controller, progress=None, limits: SafetyLimits = SafetyLimits(), plant=None) -> RunRecord:
-    """Simulate ``scenario`` under ``controller``; ``progress(k, N)`` is called every 1000 ticks if given.
+def run_offline(
+    scenario, controller, progress=None, limits: SafetyLimits = SafetyLimits(), plant=None
+) -> RunRecord:
+    """
+    Simulate ``scenario`` under ``controller``; ``progress(k, N)`` is called every 1000 ticks if
+    given.
 
-    ``tau`` in the record is the torque the controller commanded; the plant receives it clamped to ``limits``.
-    ``plant``: another integrator of the scenario's plant with ``Plant``'s ``time_ns``, ``q``, ``dq`` and
-    ``step(tau)`` (a reference integrator, say); default ``scenario.make_plant()``.
+    ``tau`` in the record is the torque the controller commanded; the plant receives it clamped to
+    ``limits``. ``plant``: another integrator of the scenario's plant with ``Plant``'s ``time_ns``,
+    ``q``, ``dq`` and ``step(tau)`` (a reference integrator, say); default
+    ``scenario.make_plant()``.
     """
     plant = scenario.make_plant() if plant is None else plant
     gate = CommandGate(limits)
@@ -93,7 +106,9 @@ def run_offline(scenario, controller, progress=None, limits: SafetyLimits = Safe
         q_d, dq_d, ddq_d = sample(t)
         tau = compute(t, q, dq, q_d, dq_d, ddq_d)
         times.append(t)
-        rows.extend((q, dq, q_d, dq_d, ddq_d, tau))     # arrays only: nothing here for the cyclic GC to scan
+        rows.extend(
+            (q, dq, q_d, dq_d, ddq_d, tau)
+        )  # arrays only: nothing here for the cyclic GC to scan
         if k < count - 1:
             plant.step(gate.clamp(tau))
         if progress is not None and k % 1000 == 0:

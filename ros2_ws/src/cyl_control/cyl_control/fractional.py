@@ -1,9 +1,12 @@
-"""Grünwald–Letnikov fractional derivative and integral on a uniformly sampled signal.
-
-D^alpha x(t_k) ~= h^-alpha * sum_{j=0}^{m} w_j x(t_{k-j}),  w_0 = 1,  w_j = w_{j-1} (1 - (alpha + 1) / j),
-with m = k (whole history) or m = min(k, memory - 1) (short memory). alpha < 0 is a fractional integral of order
--alpha. The approximation is first order in the step h; the signal is taken as starting at t_0 = 0.
 """
+Grünwald–Letnikov fractional derivative and integral on a uniformly sampled signal.
+
+D^alpha x(t_k) ~= h^-alpha * sum_{j=0}^{m} w_j x(t_{k-j}),  w_0 = 1,  w_j = w_{j-1} (1 - (alpha +
+1) / j), with m = k (whole history) or m = min(k, memory - 1) (short memory). alpha < 0 is a
+fractional integral of order -alpha. The approximation is first order in the step h; the signal is
+taken as starting at t_0 = 0.
+"""
+
 from __future__ import annotations
 
 import numpy as np
@@ -19,13 +22,23 @@ def grunwald_letnikov_weights(alpha: float, count: int) -> np.ndarray:
 
 
 class GrunwaldLetnikov:
-    """Streaming D^alpha of a vector signal sampled every ``step`` seconds; ``update(x_k)`` returns D^alpha x(t_k)."""
+    """
+    Streaming D^alpha of a vector signal sampled every ``step``
+    seconds; ``update(x_k)`` returns D^alpha x(t_k).
+    """
 
-    def __init__(self, alpha: float, step: float, width: int, memory: int | None = None, capacity: int = 1024):
+    def __init__(
+        self,
+        alpha: float,
+        step: float,
+        width: int,
+        memory: int | None = None,
+        capacity: int = 1024,
+    ):
         if memory is not None and memory < 1:
             raise ValueError(f'GL memory length must be at least one sample, got {memory!r}')
         self.alpha, self.step, self.memory = float(alpha), float(step), memory
-        self.scale = step ** -alpha
+        self.scale = step**-alpha
         self._width = width
         self._weights = grunwald_letnikov_weights(self.alpha, memory or capacity)
         self._history = np.empty((memory or capacity, width))
@@ -38,7 +51,7 @@ class GrunwaldLetnikov:
         size = 2 * len(self._history)
         self._weights = grunwald_letnikov_weights(self.alpha, size)
         history = np.empty((size, self._width))
-        history[:self._count] = self._history[:self._count]
+        history[: self._count] = self._history[: self._count]
         self._history = history
 
     def update(self, sample) -> np.ndarray:

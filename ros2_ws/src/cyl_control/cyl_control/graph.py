@@ -1,16 +1,25 @@
-"""Graph runner: plant, trajectory and controller nodes composed in one process on one EventsExecutor.
-
-``run_graph`` runs a scenario to its end in lockstep (by default) and returns the same ``RunRecord`` as the
-offline engine, assembled by a collector node from /joint_states, /desired and /joint_commands. Each run has
-its own rclpy context; the DDS domain is ``ROS_DOMAIN_ID`` (default 0) and discovery is kept on this host
-(``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless set otherwise).
 """
+Graph runner: plant, trajectory and controller nodes composed in one process on one EventsExecutor.
+
+``run_graph`` runs a scenario to its end in lockstep (by default) and returns the same
+``RunRecord`` as the offline engine, assembled by a collector node from /joint_states, /desired and
+/joint_commands. Each run has its own rclpy context; the DDS domain is ``ROS_DOMAIN_ID`` (default
+0) and discovery is kept on this host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless set
+otherwise).
+"""
+
 from __future__ import annotations
 
+from contextlib import contextmanager, ExitStack
 import os
 import time
-from contextlib import ExitStack, contextmanager
 
+from cyl_msgs_util import qos
+from cyl_msgs_util.conversions import desired_points, joint_state_arrays
+from cyl_msgs_util.node_support import spin_until
+from cyl_sim.plant_node import PlantNode
+from cyl_sim.scenario_parameters import scenario_parameters
+from cyl_sim.trajectory_node import TrajectoryNode
 import numpy as np
 import rclpy
 from rclpy.context import Context
@@ -19,13 +28,6 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
-
-from cyl_msgs_util import qos
-from cyl_msgs_util.conversions import desired_points, joint_state_arrays
-from cyl_msgs_util.node_support import spin_until
-from cyl_sim.plant_node import PlantNode
-from cyl_sim.scenario_parameters import scenario_parameters
-from cyl_sim.trajectory_node import TrajectoryNode
 
 from .controller_node import ControllerNode
 from .engine import RunRecord
@@ -38,7 +40,10 @@ class Collector(Node):
         super().__init__('collector', **node_options)
         self.period_ns = scenario.period_ns
         count = scenario.num_ticks + 1
-        self.arrays = {name: np.full((count, 3), np.nan) for name in ('q', 'dq', 'q_d', 'dq_d', 'ddq_d', 'tau')}
+        self.arrays = {
+            name: np.full((count, 3), np.nan)
+            for name in ('q', 'dq', 'q_d', 'dq_d', 'ddq_d', 'tau')
+        }
         self.create_subscription(JointState, qos.JOINT_STATES, self.on_state, qos.CONTROL_QOS)
         self.create_subscription(JointState, qos.JOINT_COMMANDS, self.on_command, qos.CONTROL_QOS)
         self.create_subscription(JointTrajectory, qos.DESIRED, self.on_desired, qos.DESIRED_QOS)
@@ -60,18 +65,27 @@ class Collector(Node):
     def on_desired(self, msg):
         for stamp, q_d, dq_d, ddq_d in desired_points(msg):
             if (tick := self._tick(stamp)) is not None:
-                self.arrays['q_d'][tick], self.arrays['dq_d'][tick], self.arrays['ddq_d'][tick] = q_d, dq_d, ddq_d
+                self.arrays['q_d'][tick], self.arrays['dq_d'][tick], self.arrays['ddq_d'][tick] = (
+                    q_d,
+                    dq_d,
+                    ddq_d,
+                )
 
     def record(self) -> RunRecord:
         missing = [name for name, values in self.arrays.items() if np.isnan(values).any()]
         if missing:
-            raise RuntimeError(f"graph run incomplete: missing samples of {', '.join(missing)}")
-        return RunRecord(time=np.arange(len(self.arrays['q'])) * self.period_ns / 1e9, **self.arrays)
+            raise RuntimeError(f'graph run incomplete: missing samples of {", ".join(missing)}')
+        return RunRecord(
+            time=np.arange(len(self.arrays['q'])) * self.period_ns / 1e9, **self.arrays
+        )
 
 
 @contextmanager
 def isolated_context(domain_id: int | None = None):
-    """A fresh rclpy context on ``domain_id`` (default: ROS_DOMAIN_ID or 0), discovery limited to localhost."""
+    """
+    A fresh rclpy context on ``domain_id`` (default:
+    ROS_DOMAIN_ID or 0), discovery limited to localhost.
+    """
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     context = Context()
     if domain_id is None:
@@ -83,52 +97,97 @@ def isolated_context(domain_id: int | None = None):
         context.try_shutdown()
 
 
-PROGRESS_PERIOD = 0.5   #: wall time between progress reports of ``Graph.run`` [s]
+PROGRESS_PERIOD = 0.5  #: wall time between progress reports of ``Graph.run`` [s]
 GRAPH_TOPICS = {qos.JOINT_STATES, qos.JOINT_COMMANDS, qos.DESIRED, qos.CLOCK}
 
 
 def wait_for_discovery(executor, nodes, deadline: float) -> None:
-    """Spin until every graph-topic publisher and subscription of ``nodes`` is matched, so nothing is lost."""
+    """
+    Spin until every graph-topic publisher and subscription of
+    ``nodes`` is matched, so nothing is lost.
+    """
+
     def unmatched():
         for node in nodes:
             for subscription in node.subscriptions:
-                if subscription.topic_name in GRAPH_TOPICS and subscription.get_publisher_count() == 0:
+                if (
+                    subscription.topic_name in GRAPH_TOPICS
+                    and subscription.get_publisher_count() == 0
+                ):
                     yield subscription.topic_name
             for publisher in node.publishers:
-                if publisher.topic_name in GRAPH_TOPICS and publisher.get_subscription_count() == 0:
+                if (
+                    publisher.topic_name in GRAPH_TOPICS
+                    and publisher.get_subscription_count() == 0
+                ):
                     yield publisher.topic_name
-    if not spin_until(executor, lambda: not any(unmatched()), deadline - time.monotonic(), period=0.01):
-        raise TimeoutError(f"graph discovery incomplete: no peer on {', '.join(sorted(set(unmatched())))}")
+
+    if not spin_until(
+        executor, lambda: not any(unmatched()), deadline - time.monotonic(), period=0.01
+    ):
+        raise TimeoutError(
+            f'graph discovery incomplete: no peer on {", ".join(sorted(set(unmatched())))}'
+        )
 
 
 class Graph:
-    """The composed graph of one run; use as a context manager, then ``run()`` (or ``start`` and ``spin_until``).
+    """
+    The composed graph of one run; use as a context manager, then ``run()`` (or ``start`` and
+    ``spin_until``).
 
     ``extra_nodes``: callables ``(context) -> Node`` added to the executor (a recorder, say).
     """
 
-    def __init__(self, scenario, controller: str, overrides: dict | None = None, mode: str = 'lockstep',
-                 real_time_factor: float = 1.0, domain_id: int | None = None, extra_nodes=(), collect: bool = True):
+    def __init__(
+        self,
+        scenario,
+        controller: str,
+        overrides: dict | None = None,
+        mode: str = 'lockstep',
+        real_time_factor: float = 1.0,
+        domain_id: int | None = None,
+        extra_nodes=(),
+        collect: bool = True,
+    ):
         self.scenario, self.controller_name = scenario, controller
-        self._settings = dict(overrides=overrides or {}, mode=mode, real_time_factor=float(real_time_factor),
-                              domain_id=domain_id, extra_nodes=extra_nodes, collect=collect)
+        self._settings = {
+            'overrides': overrides or {},
+            'mode': mode,
+            'real_time_factor': float(real_time_factor),
+            'domain_id': domain_id,
+            'extra_nodes': extra_nodes,
+            'collect': collect,
+        }
         self._stack = ExitStack()
 
     def __enter__(self) -> 'Graph':
         settings = self._settings
         context = self._stack.enter_context(isolated_context(settings['domain_id']))
-        common = [Parameter(name, value=value)            # every scenario key, over the paper's
-                  for name, value in scenario_parameters(self.scenario.config).items()]
-        self.plant = PlantNode(context=context, parameter_overrides=common + [
-            Parameter('mode', value=settings['mode']), Parameter('autostart', value=False),
-            Parameter('real_time_factor', value=settings['real_time_factor'])])
-        gains = [Parameter(f'{self.controller_name}.{key}', value=value)
-                 for key, value in settings['overrides'].items()]
-        self.controller = ControllerNode(self.controller_name, context=context,
-                                         parameter_overrides=common + gains)
+        common = [
+            Parameter(name, value=value)  # every scenario key, over the paper's
+            for name, value in scenario_parameters(self.scenario.config).items()
+        ]
+        self.plant = PlantNode(
+            context=context,
+            parameter_overrides=common
+            + [
+                Parameter('mode', value=settings['mode']),
+                Parameter('autostart', value=False),
+                Parameter('real_time_factor', value=settings['real_time_factor']),
+            ],
+        )
+        gains = [
+            Parameter(f'{self.controller_name}.{key}', value=value)
+            for key, value in settings['overrides'].items()
+        ]
+        self.controller = ControllerNode(
+            self.controller_name, context=context, parameter_overrides=common + gains
+        )
         self.trajectory = TrajectoryNode(context=context, parameter_overrides=common)
         self.collector = Collector(self.scenario, context=context) if settings['collect'] else None
-        self.nodes = [node for node in (self.plant, self.trajectory, self.controller, self.collector) if node]
+        self.nodes = [
+            node for node in (self.plant, self.trajectory, self.controller, self.collector) if node
+        ]
         self.nodes += [factory(context) for factory in settings['extra_nodes']]
         self.executor = EventsExecutor(context=context)
         for node in self.nodes:
@@ -145,40 +204,69 @@ class Graph:
             node.destroy_node()
 
     def start(self, timeout: float = 30.0) -> None:
-        """Wait until every node has discovered its peers and the controller holds the first desired, then let
-        the plant publish its first state."""
+        """
+        Wait until every node has discovered its peers and the controller holds the first desired,
+        then let the plant publish its first state.
+        """
         deadline = time.monotonic() + timeout
         wait_for_discovery(self.executor, self.nodes, deadline)
-        if not spin_until(self.executor, lambda: self.controller.desired.covers(0),
-                          deadline - time.monotonic(), period=0.01):
+        if not spin_until(
+            self.executor,
+            lambda: self.controller.desired.covers(0),
+            deadline - time.monotonic(),
+            period=0.01,
+        ):
             raise TimeoutError('the controller received no /desired for t = 0')
         self.plant.start()
 
     def spin_until(self, condition, timeout: float = 600.0) -> None:
         """Spin until ``condition()`` or the plant finishes; TimeoutError after ``timeout`` s."""
-        if not spin_until(self.executor, lambda: self.plant.finished.done() or condition(), timeout):
-            raise TimeoutError(f'graph run did not finish within {timeout:g} s (tick {self.plant.plant.tick})')
+        if not spin_until(
+            self.executor, lambda: self.plant.finished.done() or condition(), timeout
+        ):
+            raise TimeoutError(
+                f'graph run did not finish within {timeout:g} s (tick {self.plant.plant.tick})'
+            )
 
     def run(self, timeout: float = 600.0, progress=None) -> RunRecord | None:
-        """Start, run to the end of the scenario and return the collected record (None without a collector).
+        """
+        Start, run to the end of the scenario and return the collected record (None without a
+        collector).
 
-        The executor spins in C++ until the plant's ``finished`` future completes, returning to Python only every
-        ``PROGRESS_PERIOD`` s for ``progress(tick, N)`` and the timeout."""
+        The executor spins in C++ until the plant's ``finished`` future completes, returning to
+        Python only every ``PROGRESS_PERIOD`` s for ``progress(tick, N)`` and the timeout.
+        """
         self.start()
-        report = None if progress is None else (
-            lambda: progress(self.plant.plant.tick, self.scenario.num_ticks))
-        if not spin_until(self.executor, self.plant.finished, timeout, every=report, period=PROGRESS_PERIOD):
-            raise TimeoutError(f'graph run did not finish within {timeout:g} s (tick {self.plant.plant.tick})')
+        report = (
+            None
+            if progress is None
+            else (lambda: progress(self.plant.plant.tick, self.scenario.num_ticks))
+        )
+        if not spin_until(
+            self.executor, self.plant.finished, timeout, every=report, period=PROGRESS_PERIOD
+        ):
+            raise TimeoutError(
+                f'graph run did not finish within {timeout:g} s (tick {self.plant.plant.tick})'
+            )
         if self.plant.failure:
             raise RuntimeError(f'plant stopped: {self.plant.failure}')
-        for _ in range(20):            # deliver the last messages to the collector and the extra nodes
+        for _ in range(20):  # deliver the last messages to the collector and the extra nodes
             self.executor.spin_once(timeout_sec=0.01)
         return None if self.collector is None else self.collector.record()
 
 
-def run_graph(scenario, controller: str, overrides: dict | None = None, timeout: float = 600.0, progress=None,
-              **graph_options) -> RunRecord:
-    """Run ``scenario`` through the ROS graph with ``controller`` (its parameters ``overrides``); see ``Graph``."""
+def run_graph(
+    scenario,
+    controller: str,
+    overrides: dict | None = None,
+    timeout: float = 600.0,
+    progress=None,
+    **graph_options,
+) -> RunRecord:
+    """
+    Run ``scenario`` through the ROS graph with ``controller``
+    (its parameters ``overrides``); see ``Graph``.
+    """
     with Graph(scenario, controller, overrides, **graph_options) as graph:
         return graph.run(timeout, progress)
 

@@ -1,24 +1,30 @@
-"""Figures and the Markdown report of runs, ROS-free: the paper's Figs. 1-10 and a per-run set for ``cyl analyze``.
-
-Figures are drawn on matplotlib ``Figure`` objects (Agg canvas, no pyplot state). Long series are min/max
-decimated to ``MAX_PLOT_POINTS`` per line, which keeps every peak and the band of a chattering torque; torque
-figures add a full-resolution zoom of ``ZOOM_SPAN`` s at mid-run where the sign mode's chattering is visible.
 """
+Figures and the Markdown report of runs, ROS-free: the paper's Figs.
+
+1-10 and a per-run set for ``cyl analyze``.
+
+Figures are drawn on matplotlib ``Figure`` objects (Agg canvas, no pyplot state). Long series are
+min/max decimated to ``MAX_PLOT_POINTS`` per line, which keeps every peak and the band of a
+chattering torque; torque figures add a full-resolution zoom of ``ZOOM_SPAN`` s at mid-run where
+the sign mode's chattering is visible.
+"""
+
 from __future__ import annotations
 
+from dataclasses import dataclass
 import math
 import os
-from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 from matplotlib.figure import Figure
+import numpy as np
 
 from .experiments import PAPER_SERIES
 from .metrics import SETTLING_THRESHOLD
 
-MAX_PLOT_POINTS = 2000   #: points per plotted line of a decimated series
-ZOOM_SPAN = 0.05         #: width of the full-resolution torque window [s]
+
+MAX_PLOT_POINTS = 2000  #: points per plotted line of a decimated series
+ZOOM_SPAN = 0.05  #: width of the full-resolution torque window [s]
 DPI = 100
 
 JOINT_LABELS = ('$q_1$ [rad]', '$q_2$ [m]', '$q_3$ [m]')
@@ -26,12 +32,18 @@ TORQUE_LABELS = (r'$\tau_1$ [N m]', r'$\tau_2$ [N]', r'$\tau_3$ [N]')
 ERROR_NORM_LABEL = r'$\|e(t)\|$ [rad, m]'
 TIME_LABEL = 't [s]'
 
-RUN_LABELS = {'robust_sign': '$u_r$ (sign S)', 'robust_linear': '$u_{rs}$', 'robust': 'robust $u_{rs}$ (c = 15)',
-              'pid': 'PID', 'fopid': 'FOPID', 'adaptive_optimal': 'adaptive optimal'}
+RUN_LABELS = {
+    'robust_sign': '$u_r$ (sign S)',
+    'robust_linear': '$u_{rs}$',
+    'robust': 'robust $u_{rs}$ (c = 15)',
+    'pid': 'PID',
+    'fopid': 'FOPID',
+    'adaptive_optimal': 'adaptive optimal',
+}
 COMPARISON_RUNS = ('robust', 'pid', 'fopid', 'adaptive_optimal')
 BASELINE_RUNS = COMPARISON_RUNS[1:]
 TRACKING_METRICS = ('rms_error', 'iae', 'ise', 'itae', 'final_error_norm', 'settling_time')
-CHATTER_RATIO = 10.0     #: torque total variation ratio, sign vs u_rs, that counts as "far larger"
+CHATTER_RATIO = 10.0  #: torque total variation ratio, sign vs u_rs, that counts as "far larger"
 
 
 def _runs_of_figure(number: int) -> list:
@@ -41,7 +53,10 @@ def _runs_of_figure(number: int) -> list:
 
 @dataclass(frozen=True)
 class PaperFigure:
-    """One of the paper's figures: its number, file stem, kind ('tracking', 'torque', 'error_norm') and title."""
+    """
+    One of the paper's figures: its number, file stem, kind
+    ('tracking', 'torque', 'error_norm') and title.
+    """
 
     number: int
     stem: str
@@ -55,45 +70,96 @@ class PaperFigure:
 
 
 PAPER_FIGURES = (
-    PaperFigure(1, 'fig01_tracking_sign', 'tracking', 'Fig. 1: trajectory tracking with $u_r$ (sign S), c = 10, k = 1'),
-    PaperFigure(2, 'fig02_torque_sign', 'torque', 'Fig. 2: control vector with $u_r$ (sign S): chattering'),
-    PaperFigure(3, 'fig03_tracking_linear', 'tracking', 'Fig. 3: trajectory tracking with $u_{rs}$, c = 10, k = 1'),
+    PaperFigure(
+        1,
+        'fig01_tracking_sign',
+        'tracking',
+        'Fig. 1: trajectory tracking with $u_r$ (sign S), c = 10, k = 1',
+    ),
+    PaperFigure(
+        2, 'fig02_torque_sign', 'torque', 'Fig. 2: control vector with $u_r$ (sign S): chattering'
+    ),
+    PaperFigure(
+        3,
+        'fig03_tracking_linear',
+        'tracking',
+        'Fig. 3: trajectory tracking with $u_{rs}$, c = 10, k = 1',
+    ),
     PaperFigure(4, 'fig04_torque_linear', 'torque', 'Fig. 4: control vector with $u_{rs}$'),
-    PaperFigure(5, 'fig05_tracking_nominal_k', 'tracking',
-                'Fig. 5: trajectory tracking with $u_{rs}$ without uncertainties'),
-    PaperFigure(6, 'fig06_error_norm_nominal_k', 'error_norm',
-                'Fig. 6: error norms with $u_{rs}$ without uncertainties'),
-    PaperFigure(7, 'fig07_tracking_uncertain_k', 'tracking',
-                'Fig. 7: trajectory tracking with $u_{rs}$ and uncertainties'),
-    PaperFigure(8, 'fig08_error_norm_uncertain_k', 'error_norm', 'Fig. 8: error norms with $u_{rs}$ and uncertainties'),
-    PaperFigure(9, 'fig09_tracking_comparison', 'tracking',
-                'Fig. 9: trajectory tracking, robust vs PID, FOPID, adaptive optimal'),
-    PaperFigure(10, 'fig10_error_norm_comparison', 'error_norm',
-                'Fig. 10: error norms, robust vs PID, FOPID, adaptive optimal'),
+    PaperFigure(
+        5,
+        'fig05_tracking_nominal_k',
+        'tracking',
+        'Fig. 5: trajectory tracking with $u_{rs}$ without uncertainties',
+    ),
+    PaperFigure(
+        6,
+        'fig06_error_norm_nominal_k',
+        'error_norm',
+        'Fig. 6: error norms with $u_{rs}$ without uncertainties',
+    ),
+    PaperFigure(
+        7,
+        'fig07_tracking_uncertain_k',
+        'tracking',
+        'Fig. 7: trajectory tracking with $u_{rs}$ and uncertainties',
+    ),
+    PaperFigure(
+        8,
+        'fig08_error_norm_uncertain_k',
+        'error_norm',
+        'Fig. 8: error norms with $u_{rs}$ and uncertainties',
+    ),
+    PaperFigure(
+        9,
+        'fig09_tracking_comparison',
+        'tracking',
+        'Fig. 9: trajectory tracking, robust vs PID, FOPID, adaptive optimal',
+    ),
+    PaperFigure(
+        10,
+        'fig10_error_norm_comparison',
+        'error_norm',
+        'Fig. 10: error norms, robust vs PID, FOPID, adaptive optimal',
+    ),
 )
 
 
-GAIN_SERIES_RUNS = {spec.name: spec.overrides['k'] for spec in PAPER_SERIES if {5, 7} & set(spec.figures)}
-UNCERTAIN_GAIN_RUNS = tuple(_runs_of_figure(7))   #: u_rs with k = 0.5, 1, 2 under uncertainty, increasing k
+GAIN_SERIES_RUNS = {
+    spec.name: spec.overrides['k'] for spec in PAPER_SERIES if {5, 7} & set(spec.figures)
+}
+UNCERTAIN_GAIN_RUNS = tuple(
+    _runs_of_figure(7)
+)  #: u_rs with k = 0.5, 1, 2 under uncertainty, increasing k
 
 
 def run_label(name: str) -> str:
-    """Legend label of a run: the paper's name for it, 'k = ...' in a gain series, else the run name."""
+    """
+    Legend label of a run: the paper's name for it, 'k =
+    ...' in a gain series, else the run name.
+    """
     if name in RUN_LABELS:
         return RUN_LABELS[name]
     return f'k = {GAIN_SERIES_RUNS[name]:g}' if name in GAIN_SERIES_RUNS else name
 
 
-# --- figures -----------------------------------------------------------------------------------------------------
+# --- figures
+# -----------------------------------------------------------------------------------------------------
+
 
 def decimate(time: np.ndarray, values: np.ndarray, max_points: int = MAX_PLOT_POINTS):
-    """(time, values) of a 1-D series cut to at most ``max_points`` samples: each of up to max_points / 2 buckets
-    keeps its minimum and maximum, in time order, so peaks and the band of an oscillation survive."""
+    """
+    (time, values) of a 1-D series cut to at most ``max_points`` samples: each of up to max_points
+    / 2 buckets keeps its minimum and maximum, in time order, so peaks and the band of an
+    oscillation survive.
+    """
     if len(values) <= max_points:
         return time, values
     size = math.ceil(len(values) / (max_points // 2))
     buckets = math.ceil(len(values) / size)
-    padded = np.concatenate([values, np.full(buckets * size - len(values), values[-1])]).reshape(buckets, size)
+    padded = np.concatenate([values, np.full(buckets * size - len(values), values[-1])]).reshape(
+        buckets, size
+    )
     starts = np.arange(buckets) * size
     picks = np.concatenate([starts + padded.argmin(axis=1), starts + padded.argmax(axis=1)])
     picks = np.unique(np.minimum(picks, len(values) - 1))
@@ -101,27 +167,43 @@ def decimate(time: np.ndarray, values: np.ndarray, max_points: int = MAX_PLOT_PO
 
 
 def _figure(rows: int, columns: int, title: str, axes_height: float = 2.0):
-    """A figure of rows x columns axes with fixed margins [in] (constrained layout would double the drawing time)."""
+    """
+    A figure of rows x columns axes with fixed margins [in]
+    (constrained layout would double the drawing time).
+    """
     left, right, bottom, row_gap, column_gap = 0.9, 0.2, 0.55, 0.45, 0.75
-    top = 0.65 if columns > 1 else 0.45   # room for the suptitle, and for column titles
+    top = 0.65 if columns > 1 else 0.45  # room for the suptitle, and for column titles
     axes_width = 5.6 if columns == 1 else 4.3
     width = left + right + columns * axes_width + (columns - 1) * column_gap
     height = top + bottom + rows * axes_height + (rows - 1) * row_gap
     figure = Figure(figsize=(width, height), dpi=DPI)
-    figure.subplots_adjust(left=left / width, right=1 - right / width, top=1 - top / height, bottom=bottom / height,
-                           hspace=row_gap / axes_height, wspace=column_gap / axes_width)
+    figure.subplots_adjust(
+        left=left / width,
+        right=1 - right / width,
+        top=1 - top / height,
+        bottom=bottom / height,
+        hspace=row_gap / axes_height,
+        wspace=column_gap / axes_width,
+    )
     figure.suptitle(title)
     return figure, figure.subplots(rows, columns, squeeze=False)
 
 
 def tracking_figure(records: dict, title: str) -> Figure:
-    """One subplot per joint: the desired (dashed, from the first run) and each run's actual q against t."""
+    """
+    One subplot per joint: the desired (dashed, from the
+    first run) and each run's actual q against t.
+    """
     figure, axes = _figure(3, 1, title)
     first = next(iter(records.values()))
     for joint, axis in enumerate(axes[:, 0]):
-        axis.plot(*decimate(first.time, first.q_d[:, joint]), 'k--', linewidth=1.4, label='desired $q_d$')
+        axis.plot(
+            *decimate(first.time, first.q_d[:, joint]), 'k--', linewidth=1.4, label='desired $q_d$'
+        )
         for name, record in records.items():
-            axis.plot(*decimate(record.time, record.q[:, joint]), linewidth=1.0, label=run_label(name))
+            axis.plot(
+                *decimate(record.time, record.q[:, joint]), linewidth=1.0, label=run_label(name)
+            )
         axis.set_ylabel(JOINT_LABELS[joint])
         axis.grid(alpha=0.3)
     axes[0, 0].legend(fontsize='small', ncols=min(len(records) + 1, 3))
@@ -136,14 +218,25 @@ def _zoom_window(time: np.ndarray) -> np.ndarray:
 
 
 def torque_figure(records: dict, title: str) -> Figure:
-    """One row per joint: the whole run (decimated) and a full-resolution ZOOM_SPAN s window at mid-run."""
+    """
+    One row per joint: the whole run (decimated) and a
+    full-resolution ZOOM_SPAN s window at mid-run.
+    """
     figure, axes = _figure(3, 2, title)
     for name, record in records.items():
         window = _zoom_window(record.time)
         for joint in range(3):
-            axes[joint, 0].plot(*decimate(record.time, record.tau[:, joint]), linewidth=0.8, label=run_label(name))
-            axes[joint, 1].plot(record.time[window], record.tau[window, joint], linewidth=0.8, marker='.',
-                                markersize=2, label=run_label(name))
+            axes[joint, 0].plot(
+                *decimate(record.time, record.tau[:, joint]), linewidth=0.8, label=run_label(name)
+            )
+            axes[joint, 1].plot(
+                record.time[window],
+                record.tau[window, joint],
+                linewidth=0.8,
+                marker='.',
+                markersize=2,
+                label=run_label(name),
+            )
     for joint in range(3):
         axes[joint, 0].set_ylabel(TORQUE_LABELS[joint])
         for axis in axes[joint]:
@@ -161,7 +254,11 @@ def error_norm_figure(records: dict, title: str) -> Figure:
     figure, axes = _figure(1, 1, title, axes_height=3.0)
     axis = axes[0, 0]
     for name, record in records.items():
-        axis.plot(*decimate(record.time, np.linalg.norm(record.error, axis=1)), linewidth=1.0, label=run_label(name))
+        axis.plot(
+            *decimate(record.time, np.linalg.norm(record.error, axis=1)),
+            linewidth=1.0,
+            label=run_label(name),
+        )
     axis.set_yscale('log')
     axis.set_xlabel(TIME_LABEL)
     axis.set_ylabel(ERROR_NORM_LABEL)
@@ -170,7 +267,11 @@ def error_norm_figure(records: dict, title: str) -> Figure:
     return figure
 
 
-FIGURE_KINDS = {'tracking': tracking_figure, 'torque': torque_figure, 'error_norm': error_norm_figure}
+FIGURE_KINDS = {
+    'tracking': tracking_figure,
+    'torque': torque_figure,
+    'error_norm': error_norm_figure,
+}
 
 
 def _save(figure: Figure, path: Path) -> Path:
@@ -180,41 +281,73 @@ def _save(figure: Figure, path: Path) -> Path:
 
 
 def paper_figures(records: dict, out_dir) -> list[Path]:
-    """Write the paper's Figs. 1-10 as ``out_dir/figNN_*.png`` from ``records`` {run name: RunRecord} named as
-    experiments.PAPER_SERIES; a figure draws the runs it has, and is skipped when it has none."""
+    """
+    Write the paper's Figs.
+
+    1-10 as ``out_dir/figNN_*.png`` from ``records`` {run name: RunRecord} named as
+    experiments.PAPER_SERIES; a figure draws the runs it has, and is skipped when it has none.
+    """
     paths = []
     for spec in PAPER_FIGURES:
         present = {name: records[name] for name in spec.runs if name in records}
         if present:
-            paths.append(_save(FIGURE_KINDS[spec.kind](present, spec.title), Path(out_dir) / f'{spec.stem}.png'))
+            paths.append(
+                _save(
+                    FIGURE_KINDS[spec.kind](present, spec.title),
+                    Path(out_dir) / f'{spec.stem}.png',
+                )
+            )
     return paths
 
 
 def run_figures(record, out_dir, prefix: str) -> list[Path]:
-    """Write ``out_dir/<prefix>_tracking.png``, ``_torque.png`` and ``_error_norm.png`` of one run."""
+    """
+    Write ``out_dir/<prefix>_tracking.png``,
+    ``_torque.png`` and ``_error_norm.png`` of one run.
+    """
     runs = {prefix: record}
-    return [_save(draw(runs, f'{prefix}: {kind.replace("_", " ")}'), Path(out_dir) / f'{prefix}_{kind}.png')
-            for kind, draw in FIGURE_KINDS.items()]
+    return [
+        _save(
+            draw(runs, f'{prefix}: {kind.replace("_", " ")}'),
+            Path(out_dir) / f'{prefix}_{kind}.png',
+        )
+        for kind, draw in FIGURE_KINDS.items()
+    ]
 
 
-# --- report ------------------------------------------------------------------------------------------------------
+# --- report
+# ------------------------------------------------------------------------------------------------------
 
 SCENARIO_PARAMETERS = (
-    ('name', 'scenario'), ('duration', 'run length [s]'), ('control_period', 'control period [s]'),
-    ('substeps', 'RK4 sub-steps per period'), ('true_mass_scale', 'plant masses / nominal (J13, m2, m3)'),
-    ('initial.q', 'initial q [rad, m, m]'), ('disturbances.viscous', 'viscous friction F_d (Eq. 34)'),
-    ('disturbances.static', 'static friction F_s (Eq. 35)'), ('disturbances.external', 'external T_d (Eq. 36)'),
-    ('trajectory', 'desired trajectory'), ('design_uncertainty.mass_scale', 'designed mass uncertainty bound'),
+    ('name', 'scenario'),
+    ('duration', 'run length [s]'),
+    ('control_period', 'control period [s]'),
+    ('substeps', 'RK4 sub-steps per period'),
+    ('true_mass_scale', 'plant masses / nominal (J13, m2, m3)'),
+    ('initial.q', 'initial q [rad, m, m]'),
+    ('disturbances.viscous', 'viscous friction F_d (Eq. 34)'),
+    ('disturbances.static', 'static friction F_s (Eq. 35)'),
+    ('disturbances.external', 'external T_d (Eq. 36)'),
+    ('trajectory', 'desired trajectory'),
+    ('design_uncertainty.mass_scale', 'designed mass uncertainty bound'),
 )
 METRIC_COLUMNS = (
-    ('rms_error', 'rms ‖e‖'), ('iae', 'IAE [s]'), ('ise', 'ISE [s]'), ('itae', 'ITAE [s²]'),
-    ('final_error_norm', 'final ‖e‖'), ('settling_time', 'settling [s]'),
-    ('peak_torque', 'peak torque [N m, N, N]'), ('torque_total_variation', 'torque TV'),
+    ('rms_error', 'rms ‖e‖'),
+    ('iae', 'IAE [s]'),
+    ('ise', 'ISE [s]'),
+    ('itae', 'ITAE [s²]'),
+    ('final_error_norm', 'final ‖e‖'),
+    ('settling_time', 'settling [s]'),
+    ('peak_torque', 'peak torque [N m, N, N]'),
+    ('torque_total_variation', 'torque TV'),
 )
 
 
 def _number(value) -> str:
-    """Compact text of a metric value: 4 significant digits, a list joined by ' / ', None as 'never'."""
+    """
+    Compact text of a metric value: 4 significant digits, a
+    list joined by ' / ', None as 'never'.
+    """
     if value is None:
         return 'never'
     if isinstance(value, (list, tuple)):
@@ -229,7 +362,9 @@ def _parameter_text(value) -> str:
     if isinstance(value, dict):
         if value.get('enabled') is False:
             return 'off'
-        return ', '.join(f'{key} {_parameter_text(item)}' for key, item in value.items() if key != 'enabled')
+        return ', '.join(
+            f'{key} {_parameter_text(item)}' for key, item in value.items() if key != 'enabled'
+        )
     if isinstance(value, (list, tuple)):
         return '[' + ', '.join(_parameter_text(item) for item in value) + ']'
     return _number(value)
@@ -249,17 +384,22 @@ def _table(header, rows) -> list[str]:
 
 
 def _scenario_section(config: dict) -> list[str]:
-    rows = [(label, _parameter_text(value)) for key, label in SCENARIO_PARAMETERS
-            if (value := _lookup(config, key)) is not None]
+    rows = [
+        (label, _parameter_text(value))
+        for key, label in SCENARIO_PARAMETERS
+        if (value := _lookup(config, key)) is not None
+    ]
     return ['## Scenario', ''] + _table(('parameter', 'value'), rows)
 
 
 def _metrics_section(rows: list) -> list[str]:
     header = ['run'] + [label for _, label in METRIC_COLUMNS]
     body = [[row['name']] + [_number(row[key]) for key, _ in METRIC_COLUMNS] for row in rows]
-    note = (f'‖e‖ mixes rad (q1) and m (q2, q3) as the paper\'s error norms; settling: the time after which '
-            f'‖e‖ < {SETTLING_THRESHOLD:g} to the end ("never" when it does not); torque TV: Σ|τ_k+1 − τ_k| '
-            f'over joints and ticks, large under chattering.')
+    note = (
+        "‖e‖ mixes rad (q1) and m (q2, q3) as the paper's error norms; settling: the time after "
+        f'which ‖e‖ < {SETTLING_THRESHOLD:g} to the end ("never" when it does not); torque TV: '
+        'Σ|τ_k+1 − τ_k| over joints and ticks, large under chattering.'
+    )
     return ['## Metrics', ''] + _table(header, body) + ['', note]
 
 
@@ -284,7 +424,7 @@ def _score(value) -> float:
 
 
 def _ratio(value, reference) -> str:
-    """value / reference of two tracking metrics as text (the reference finite); '∞' when value never settles."""
+    """Ratio value / reference of two tracking metrics as text; '∞' when value never settles."""
     value, reference = _score(value), _score(reference)
     if reference == 0:
         return 'n/a'
@@ -292,7 +432,10 @@ def _ratio(value, reference) -> str:
 
 
 def _best(names, by_name: dict, metric: str):
-    """The run of ``names`` with the smallest ``metric``; None when none is finite (no run settles)."""
+    """
+    The run of ``names`` with the smallest ``metric``; None
+    when none is finite (no run settles).
+    """
     best = min(names, key=lambda name: _score(by_name[name][metric]))
     return None if math.isinf(_score(by_name[best][metric])) else best
 
@@ -302,14 +445,18 @@ def _comparison_row(metric: str, present: list, baselines: list, by_name: dict):
     best_baseline = _best(baselines, by_name, metric) if baselines else None
     ratio = 'n/a'
     if 'robust' in by_name and best_baseline is not None:
-        ratio = f"{_ratio(by_name['robust'][metric], by_name[best_baseline][metric])} (vs {best_baseline})"
+        robust_to_best = _ratio(by_name['robust'][metric], by_name[best_baseline][metric])
+        ratio = f'{robust_to_best} (vs {best_baseline})'
     if best is None:
         return best, (metric, 'none settles', 'never', ratio)
     return best, (metric, best, _number(by_name[best][metric]), ratio)
 
 
 def _comparison_section(by_name: dict) -> list[str]:
-    """Best of the comparison runs per tracking metric, and robust / best baseline; [] without two of those runs."""
+    """
+    Best of the comparison runs per tracking metric, and robust /
+    best baseline; [] without two of those runs.
+    """
     present = [name for name in COMPARISON_RUNS if name in by_name]
     if len(present) < 2:
         return []
@@ -320,11 +467,19 @@ def _comparison_section(by_name: dict) -> list[str]:
         body.append(row)
         if best is not None:
             wins.setdefault(best, []).append(metric)
-    summary = '; '.join(f"{name} tracked best on {len(metrics)} of {len(TRACKING_METRICS)} metrics "
-                        f"({', '.join(metrics)})" for name, metrics in wins.items())
-    return (['## Comparison (Figs. 9-10)', '', f"Among {', '.join(present)}: {summary or 'no metric is finite'}.",
-             '', 'Ratios below 1 mean the robust controller did better than the best baseline.', '']
-            + _table(('metric', 'best', 'value', 'robust / best baseline'), body))
+    summary = '; '.join(
+        f'{name} tracked best on {len(metrics)} of {len(TRACKING_METRICS)} metrics '
+        f'({", ".join(metrics)})'
+        for name, metrics in wins.items()
+    )
+    return [
+        '## Comparison (Figs. 9-10)',
+        '',
+        f'Among {", ".join(present)}: {summary or "no metric is finite"}.',
+        '',
+        'Ratios below 1 mean the robust controller did better than the best baseline.',
+        '',
+    ] + _table(('metric', 'best', 'value', 'robust / best baseline'), body)
 
 
 def _holds(condition: bool) -> str:
@@ -332,58 +487,86 @@ def _holds(condition: bool) -> str:
 
 
 def _tracks_better(claim: str, better: tuple, worse: tuple) -> str:
-    """'<claim>. Measured rms ‖e‖ a (label a) vs b (label b): holds' for ``better`` and ``worse`` = (row, label)."""
+    """
+    '<claim>. Measured rms ‖e‖ a (label a) vs b (label b): holds'
+    for ``better`` and ``worse`` = (row, label).
+    """
     (good, good_label), (bad, bad_label) = better, worse
-    return (f"{claim}. Measured rms ‖e‖ {_number(good['rms_error'])} ({good_label}) vs "
-            f"{_number(bad['rms_error'])} ({bad_label}): {_holds(good['rms_error'] < bad['rms_error'])}.")
+    return (
+        f'{claim}. Measured rms ‖e‖ {_number(good["rms_error"])} ({good_label}) vs '
+        f'{_number(bad["rms_error"])} ({bad_label}): '
+        f'{_holds(good["rms_error"] < bad["rms_error"])}.'
+    )
 
 
 def _sign_tracks_better(by_name):
-    return _tracks_better('Figs. 1 and 3: the sign mode u_r tracks better than u_rs',
-                          (by_name['robust_sign'], 'sign'), (by_name['robust_linear'], 'u_rs'))
+    return _tracks_better(
+        'Figs. 1 and 3: the sign mode u_r tracks better than u_rs',
+        (by_name['robust_sign'], 'sign'),
+        (by_name['robust_linear'], 'u_rs'),
+    )
 
 
 def _sign_chatters(by_name):
     sign, smooth = by_name['robust_sign'], by_name['robust_linear']
-    ratio = _score(sign['torque_total_variation']) / max(_score(smooth['torque_total_variation']), 1e-300)
-    return (f"Figs. 2 and 4: the sign mode's torque chatters. Measured torque total variation "
-            f"{_number(sign['torque_total_variation'])} (sign) vs {_number(smooth['torque_total_variation'])} (u_rs), "
-            f"{ratio:.3g} times larger: {_holds(ratio >= CHATTER_RATIO)} (far larger taken as ≥ {CHATTER_RATIO:g}x).")
+    ratio = _score(sign['torque_total_variation']) / max(
+        _score(smooth['torque_total_variation']), 1e-300
+    )
+    return (
+        "Figs. 2 and 4: the sign mode's torque chatters. Measured torque total variation "
+        f'{_number(sign["torque_total_variation"])} (sign) vs '
+        f'{_number(smooth["torque_total_variation"])} (u_rs), {ratio:.3g} times larger: '
+        f'{_holds(ratio >= CHATTER_RATIO)} (far larger taken as ≥ {CHATTER_RATIO:g}x).'
+    )
 
 
 def _over_gains(by_name, value):
-    """``value(row)`` of the uncertain-k runs in order of k, and the values listed as 'k = 0.5: ..., k = 1: ...'."""
+    """
+    ``value(row)`` of the uncertain-k runs in order of k, and the
+    values listed as 'k = 0.5: ..., k = 1: ...'.
+    """
     values = [value(by_name[name]) for name in UNCERTAIN_GAIN_RUNS]
-    listed = ', '.join(f'{run_label(name)}: {_number(v)}' for name, v in zip(UNCERTAIN_GAIN_RUNS, values))
+    listed = ', '.join(
+        f'{run_label(name)}: {_number(v)}' for name, v in zip(UNCERTAIN_GAIN_RUNS, values)
+    )
     return values, listed
 
 
 def _larger_k_tracks_better(by_name):
     values, listed = _over_gains(by_name, lambda row: row['rms_error'])
     decreasing = all(later < earlier for earlier, later in zip(values, values[1:]))
-    return (f'Figs. 7-8: with uncertainty, a larger k tracks better. Measured rms ‖e‖ {listed}: '
-            f'{_holds(decreasing)}.')
+    return (
+        f'Figs. 7-8: with uncertainty, a larger k tracks better. Measured rms ‖e‖ {listed}: '
+        f'{_holds(decreasing)}.'
+    )
 
 
 def _larger_k_larger_torque(by_name):
     peaks, listed = _over_gains(by_name, lambda row: max(row['peak_torque']))
     increasing = all(later > earlier for earlier, later in zip(peaks, peaks[1:]))
-    return (f'Fig. 7: a very large k asks for large torques at the start. Measured largest peak torque (any joint, '
-            f'whole run) {listed}. It grows with k: {_holds(increasing)}.')
+    return (
+        'Fig. 7: a very large k asks for large torques at the start. Measured largest peak '
+        f'torque (any joint, whole run) {listed}. It grows with k: {_holds(increasing)}.'
+    )
 
 
 def _larger_c_improves(by_name):
-    return _tracks_better('Simulation section: c = 15 improves the error over c = 10 (k = 1, with uncertainty)',
-                          (by_name['robust'], 'c = 15'), (by_name['uncertain_k1'], 'c = 10'))
+    return _tracks_better(
+        'Simulation section: c = 15 improves the error over c = 10 (k = 1, with uncertainty)',
+        (by_name['robust'], 'c = 15'),
+        (by_name['uncertain_k1'], 'c = 10'),
+    )
 
 
 def _robust_beats_baselines(by_name):
     baselines = [name for name in BASELINE_RUNS if name in by_name]
     robust = by_name['robust']['rms_error']
     listed = ', '.join(f'{name} {_number(by_name[name]["rms_error"])}' for name in baselines)
-    return (f"Figs. 9-10: the robust controller tracks better than {', '.join(baselines)}. Measured rms ‖e‖ "
-            f"{_number(robust)} vs {listed}: "
-            f"{_holds(all(robust < by_name[name]['rms_error'] for name in baselines))}.")
+    return (
+        f'Figs. 9-10: the robust controller tracks better than {", ".join(baselines)}. Measured '
+        f'rms ‖e‖ {_number(robust)} vs {listed}: '
+        f'{_holds(all(robust < by_name[name]["rms_error"] for name in baselines))}.'
+    )
 
 
 def _settling_text(value) -> str:
@@ -398,8 +581,11 @@ def _robust_answers_faster(by_name):
         verdict = f'cannot be judged: no run settles below {SETTLING_THRESHOLD:g} within the run'
     else:
         verdict = _holds(all(_score(times['robust']) < _score(times[name]) for name in baselines))
-    return (f"Conclusion: the robust controller is faster to answer. Measured settling time "
-            f"(‖e‖ < {SETTLING_THRESHOLD:g} to the end) {_settling_text(times['robust'])} vs {listed}: {verdict}.")
+    return (
+        'Conclusion: the robust controller is faster to answer. Measured settling time (‖e‖ < '
+        f'{SETTLING_THRESHOLD:g} to the end) {_settling_text(times["robust"])} vs {listed}: '
+        f'{verdict}.'
+    )
 
 
 #: (runs needed, observation) of the paper's claims checked against the rows
@@ -415,21 +601,35 @@ OBSERVATIONS = (
 
 
 def _observations_section(by_name: dict) -> list[str]:
-    sentences = [observe(by_name) for needed, observe in OBSERVATIONS if all(name in by_name for name in needed)]
+    sentences = [
+        observe(by_name)
+        for needed, observe in OBSERVATIONS
+        if all(name in by_name for name in needed)
+    ]
     if not sentences:
         return []
-    return ["## The paper's observations against our numbers", ''] + [f'- {sentence}' for sentence in sentences]
+    return ["## The paper's observations against our numbers", ''] + [
+        f'- {sentence}' for sentence in sentences
+    ]
 
 
 def write_report(out_dir, scenario_config: dict, rows: list, figures) -> Path:
-    """Write ``out_dir/report.md``: scenario, metrics of every row, the figures (relative links), the comparison
-    of the robust controller with the baselines and the paper's observations checked, all computed from ``rows``."""
+    """
+    Write ``out_dir/report.md``: scenario, metrics of every row, the figures (relative links), the
+    comparison of the robust controller with the baselines and the paper's observations checked,
+    all computed from ``rows``.
+    """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     by_name = {row['name']: row for row in rows}
-    sections = [['# Cylindrical manipulator: robust control runs'], _scenario_section(scenario_config),
-                _metrics_section(rows), _comparison_section(by_name), _observations_section(by_name),
-                _figures_section(out_dir, figures)]
+    sections = [
+        ['# Cylindrical manipulator: robust control runs'],
+        _scenario_section(scenario_config),
+        _metrics_section(rows),
+        _comparison_section(by_name),
+        _observations_section(by_name),
+        _figures_section(out_dir, figures),
+    ]
     path = out_dir / 'report.md'
     path.write_text('\n'.join('\n'.join(section) + '\n' for section in sections if section))
     return path

@@ -1,10 +1,13 @@
-"""Bumpless hand-over between controllers at run time.
-
-When a new controller takes over at time t_s, its torque is offset by the difference between the torque the
-previous controller commanded last and the new controller's first torque; the offset decays as
-exp(-(t - t_s) / handover_time). The torque at the switch tick therefore equals the last torque commanded (no jump),
-and after a few ``handover_time`` the new controller acts alone. ``handover_time`` = 0 switches abruptly.
 """
+Bumpless hand-over between controllers at run time.
+
+When a new controller takes over at time t_s, its torque is offset by the difference between the
+torque the previous controller commanded last and the new controller's first torque; the offset
+decays as exp(-(t - t_s) / handover_time). The torque at the switch tick therefore equals the last
+torque commanded (no jump), and after a few ``handover_time`` the new controller acts alone.
+``handover_time`` = 0 switches abruptly.
+"""
+
 from __future__ import annotations
 
 import math
@@ -26,8 +29,8 @@ class BumplessSwitch:
         self.active.reset()
         self.last_torque = None
         self._incoming = None
-        self._offset = None     # (switch time [s], torque offset)
-        self.last_switch_time = None   #: when the last hand-over happened [s]
+        self._offset = None  # (switch time [s], torque offset)
+        self.last_switch_time = None  #: when the last hand-over happened [s]
 
     def switch(self, controller) -> None:
         """Hand over to ``controller`` (reset first) from the next tick on."""

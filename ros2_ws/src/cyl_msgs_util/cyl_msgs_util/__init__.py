@@ -1,1 +1,4 @@
-"""Message conversions, ROS parameter helpers, rosbag2-compatible MCAP recording, reading and replay."""
+"""
+Message conversions, ROS parameter helpers,
+rosbag2-compatible MCAP recording, reading and replay.
+"""

@@ -1,4 +1,5 @@
-"""Read rosbag2 MCAP bags (a bag directory or one ``.mcap`` file) with the mcap library.
+"""
+Read rosbag2 MCAP bags (a bag directory or one ``.mcap`` file) with the mcap library.
 
 Truncated files — a writer killed before writing the summary and footer — are read by a
 linear scan of their complete records; a ``UserWarning`` tells how many messages survived.
@@ -7,22 +8,23 @@ linear scan of their complete records; a ``UserWarning`` tells how many messages
 
 from __future__ import annotations
 
+from collections.abc import Iterable, Iterator
 import functools
 import heapq
 import importlib
 import os
-import struct
-import warnings
-from collections.abc import Iterable, Iterator
 from pathlib import Path
+import struct
 from typing import NamedTuple
+import warnings
 
-import yaml
 from mcap.exceptions import EndOfFile, McapError
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import get_typestore, Stores
+import yaml
+
 
 # Every complete MCAP file ends with the 8-byte magic after its Footer record (MCAP spec).
 MCAP_MAGIC = b'\x89MCAP0\r\n'
@@ -42,7 +44,8 @@ class BagMessage(NamedTuple):
 
 
 def mcap_files(path) -> list[Path]:
-    """The ``.mcap`` files of a bag: ``path`` itself, or a bag directory's files in order.
+    """
+    The ``.mcap`` files of a bag: ``path`` itself, or a bag directory's files in order.
 
     A directory's files come from its metadata.yaml ``relative_file_paths`` when present
     (rosbag2 writes it on close), else from the ``*.mcap`` files in it, sorted by name.
@@ -94,9 +97,10 @@ def _scan_complete_records(file: Path, topics: set[str] | None) -> list[BagMessa
                     if topics is None or channel.topic in topics:
                         type_name = _type_name(schemas.get(channel.schema_id))
                         messages.append(
-                            BagMessage(channel.topic, type_name, record.log_time, record.data))
+                            BagMessage(channel.topic, type_name, record.log_time, record.data)
+                        )
         except (EndOfFile, McapError, struct.error):
-            pass  # the first incomplete record (cut anywhere, even in its header): everything before it was kept
+            pass  # the first incomplete record (cut anywhere, even in its header): all before kept
     messages.sort(key=lambda message: message.log_time_ns)  # stable: ties keep file order
     return messages
 
@@ -104,9 +108,11 @@ def _scan_complete_records(file: Path, topics: set[str] | None) -> list[BagMessa
 def _file_messages(file: Path, topics: set[str] | None) -> Iterator[BagMessage]:
     if not _is_complete(file):
         recovered = _scan_complete_records(file, topics)
-        warnings.warn(f'{file}: MCAP file is truncated (no footer: was its writer killed?); '
-                      f'recovered {len(recovered)} messages from its complete records',
-                      TruncatedBagWarning)
+        warnings.warn(
+            f'{file}: MCAP file is truncated (no footer: was its writer killed?); recovered '
+            f'{len(recovered)} messages from its complete records',
+            TruncatedBagWarning,
+        )
         yield from recovered
         return
     with open(file, 'rb') as stream:
@@ -116,7 +122,8 @@ def _file_messages(file: Path, topics: set[str] | None) -> Iterator[BagMessage]:
 
 
 def read_bag(path, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
-    """Yield ``(topic, type_name, log_time_ns, raw_bytes)`` of a bag in log-time order.
+    """
+    Yield ``(topic, type_name, log_time_ns, raw_bytes)`` of a bag in log-time order.
 
     ``path`` is a bag directory or a single ``.mcap`` file; ``topics`` limits the output to
     those topic names. A truncated file is recovered with a TruncatedBagWarning.
@@ -139,13 +146,13 @@ def message_class(type_name: str):
 
 @functools.lru_cache(maxsize=1)
 def jazzy_typestore():
-    """rosbags' type store of the ROS 2 Jazzy message types (built once: about 0.1 s)."""
+    """The rosbags type store of the ROS 2 Jazzy message types (built once: about 0.1 s)."""
     return get_typestore(Stores.ROS2_JAZZY)
 
 
-def read_messages(path, topics: Iterable[str] | None = None
-                  ) -> Iterator[tuple[str, object, int]]:
-    """Yield ``(topic, message, log_time_ns)`` of ``read_bag``, each message deserialised by
+def read_messages(path, topics: Iterable[str] | None = None) -> Iterator[tuple[str, object, int]]:
+    """
+    Yield ``(topic, message, log_time_ns)`` of ``read_bag``, each message deserialised by
     rosbags (``Typestore.deserialize_cdr``) into its Jazzy type store class.
 
     The bytes must be a CDR payload as it travels (what the recorder stores), not
@@ -173,22 +180,30 @@ def _summarise_file(file: Path) -> dict:
                 }
                 for channel_id, channel in summary.channels.items()
             }
-            return {'topics': topics, 'message_count': statistics.message_count,
-                    'start_ns': statistics.message_start_time,
-                    'end_ns': statistics.message_end_time, 'truncated': False}
+            return {
+                'topics': topics,
+                'message_count': statistics.message_count,
+                'start_ns': statistics.message_start_time,
+                'end_ns': statistics.message_end_time,
+                'truncated': False,
+            }
     messages = _scan_complete_records(file, None)
     topics = {}
     for message in messages:
         entry = topics.setdefault(message.topic, {'type': message.type_name, 'message_count': 0})
         entry['message_count'] += 1
-    return {'topics': topics, 'message_count': len(messages),
-            'start_ns': messages[0].log_time_ns if messages else 0,
-            'end_ns': messages[-1].log_time_ns if messages else 0,
-            'truncated': not complete}
+    return {
+        'topics': topics,
+        'message_count': len(messages),
+        'start_ns': messages[0].log_time_ns if messages else 0,
+        'end_ns': messages[-1].log_time_ns if messages else 0,
+        'truncated': not complete,
+    }
 
 
 def bag_info(path) -> dict:
-    """Summary of a bag directory or ``.mcap`` file.
+    """
+    Summary of a bag directory or ``.mcap`` file.
 
     Returns ``{'files': [str], 'message_count': int, 'start_ns': int, 'end_ns': int,
     'duration_ns': int, 'topics': {name: {'type': str, 'message_count': int}},

@@ -1,4 +1,5 @@
-"""Write rosbag2 (Jazzy, metadata version 9) MCAP bag directories without ROS.
+"""
+Write rosbag2 (Jazzy, metadata version 9) MCAP bag directories without ROS.
 
 A bag is a directory ``<path>/`` holding ``<basename>_0.mcap`` and, once closed,
 ``metadata.yaml``. Messages are given already CDR-serialised (as a raw subscription receives
@@ -18,22 +19,30 @@ writes its own name as ``ros_distro``, which ``close`` sets back to ``jazzy``.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 import errno
 import functools
 import io
 import os
-from dataclasses import dataclass
 from pathlib import Path
 
-import yaml
-from mcap.writer import LIBRARY_IDENTIFIER, CompressionType
+from mcap.writer import CompressionType, LIBRARY_IDENTIFIER
 from mcap.writer import Writer as McapWriter
 from rosbags.interfaces import (
-    Connection, Qos, QosDurability, QosHistory, QosLiveliness, QosReliability, QosTime)
+    Connection,
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
 from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Rosbag2Writer
+import yaml
 
 from .bag_reader import jazzy_typestore
+
 
 METADATA_VERSION = 9  # rosbag2 Jazzy BagMetadata::version
 ROS_DISTRO = 'jazzy'
@@ -45,15 +54,23 @@ DEFAULT_CHUNK_SIZE = 1024 * 1024  # bytes of uncompressed records per MCAP chunk
 INFINITE_DURATION_NS = 2**63 - 1
 
 COMPRESSIONS = {
-    'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4, 'none': CompressionType.NONE}
+    'zstd': CompressionType.ZSTD,
+    'lz4': CompressionType.LZ4,
+    'none': CompressionType.NONE,
+}
 # The rosbags enum of each QoS policy, whose member names are rmw's policy names upper-cased.
-_POLICY_ENUMS = {'history': QosHistory, 'reliability': QosReliability,
-                 'durability': QosDurability, 'liveliness': QosLiveliness}
+_POLICY_ENUMS = {
+    'history': QosHistory,
+    'reliability': QosReliability,
+    'durability': QosDurability,
+    'liveliness': QosLiveliness,
+}
 
 
 @dataclass(frozen=True)
 class OfferedQos:
-    """One offered QoS profile of a topic's publisher, recorded as rosbag2 records it.
+    """
+    One offered QoS profile of a topic's publisher, recorded as rosbag2 records it.
 
     Policies are rmw's lower-case names (``'keep_last'``, ``'best_effort'``, ...); durations
     are in nanoseconds; ``INFINITE_DURATION_NS`` means "not set" (infinite).
@@ -80,7 +97,8 @@ class OfferedQos:
 
     @classmethod
     def from_rclpy(cls, profile) -> OfferedQos:
-        """The profile of an ``rclpy.qos.QoSProfile``, read by attribute (rclpy is not imported).
+        """
+        The profile of an ``rclpy.qos.QoSProfile``, read by attribute (rclpy is not imported).
 
         Taken as given: a profile built in code has ``system_default`` liveliness and 0 ns
         (unspecified) durations, where a profile rosbag2 reads from the graph shows the rmw's
@@ -95,25 +113,34 @@ class OfferedQos:
             lifespan_ns=profile.lifespan.nanoseconds,
             liveliness=profile.liveliness.name.lower(),
             liveliness_lease_duration_ns=profile.liveliness_lease_duration.nanoseconds,
-            avoid_ros_namespace_conventions=profile.avoid_ros_namespace_conventions)
+            avoid_ros_namespace_conventions=profile.avoid_ros_namespace_conventions,
+        )
 
     def as_rosbags_qos(self) -> Qos:
         """The profile as rosbags' ``Qos``, which its writer lays out as rosbag2 does."""
+
         def duration(ns: int) -> QosTime:
             return QosTime(*divmod(ns, 1_000_000_000))
 
         def policy(name: str):
             return _POLICY_ENUMS[name][getattr(self, name).upper()]
+
         return Qos(
-            history=policy('history'), depth=self.depth, reliability=policy('reliability'),
-            durability=policy('durability'), deadline=duration(self.deadline_ns),
-            lifespan=duration(self.lifespan_ns), liveliness=policy('liveliness'),
+            history=policy('history'),
+            depth=self.depth,
+            reliability=policy('reliability'),
+            durability=policy('durability'),
+            deadline=duration(self.deadline_ns),
+            lifespan=duration(self.lifespan_ns),
+            liveliness=policy('liveliness'),
             liveliness_lease_duration=duration(self.liveliness_lease_duration_ns),
-            avoid_ros_namespace_conventions=self.avoid_ros_namespace_conventions)
+            avoid_ros_namespace_conventions=self.avoid_ros_namespace_conventions,
+        )
 
 
 class _FlushEveryWrite(io.BufferedWriter):
-    """Buffered file that hands each write to the OS at once.
+    """
+    Buffered file that hands each write to the OS at once.
 
     mcap's Writer writes to its stream only when a chunk is complete (and for the header,
     metadata and summary), so this costs a few syscalls per chunk while leaving every finished
@@ -127,8 +154,10 @@ class _FlushEveryWrite(io.BufferedWriter):
 
 
 def _with_ros_distro(bag_metadata: dict) -> dict:
-    """rosbags' rosbag2 BagMetadata with rosbag2 Jazzy's ``ros_distro`` (rosbags writes its own
-    name there)."""
+    """
+    The rosbags rosbag2 BagMetadata with rosbag2 Jazzy's ``ros_distro`` (rosbags writes its own
+    name there).
+    """
     return bag_metadata | {'ros_distro': ROS_DISTRO}
 
 
@@ -137,7 +166,8 @@ def _dump_yaml(data) -> str:
 
 
 class McapChunkStorage:
-    """rosbags ``rosbag2.Writer`` storage plugin: one ``<basename>_0.mcap`` file in the bag
+    """
+    rosbags ``rosbag2.Writer`` storage plugin: one ``<basename>_0.mcap`` file in the bag
     directory, as rosbag2_storage_mcap writes it.
 
     ``compression`` (a ``COMPRESSIONS`` key) applies per chunk of ``chunk_size`` bytes of
@@ -151,7 +181,8 @@ class McapChunkStorage:
         self.path = path / f'{path.resolve().name}_0.mcap'
         self._file = _FlushEveryWrite(open(self.path, 'xb', buffering=0))
         self._mcap = McapWriter(
-            self._file, chunk_size=chunk_size, compression=COMPRESSIONS[compression])
+            self._file, chunk_size=chunk_size, compression=COMPRESSIONS[compression]
+        )
         self._mcap.start(profile='ros2', library=LIBRARY)
         self._schema_ids: dict[str, int] = {}
         self._channel_ids: dict[int, int] = {}
@@ -159,26 +190,40 @@ class McapChunkStorage:
     def add_msgtype(self, connection: Connection) -> None:
         """Register the connection's type and full definition as MCAP schema."""
         self._schema_ids[connection.msgtype] = self._mcap.register_schema(
-            name=connection.msgtype, encoding='ros2msg',
-            data=connection.msgdef.data.encode('utf-8'))
+            name=connection.msgtype,
+            encoding='ros2msg',
+            data=connection.msgdef.data.encode('utf-8'),
+        )
 
     def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
-        """A channel whose metadata holds the YAML ``offered_qos_profiles`` and the type's RIHS01
-        ``topic_type_hash``, as rosbag2_storage_mcap's create_topic does."""
+        """
+        A channel whose metadata holds the YAML ``offered_qos_profiles`` and the type's RIHS01
+        ``topic_type_hash``, as rosbag2_storage_mcap's create_topic does.
+        """
         self._channel_ids[connection.id] = self._mcap.register_channel(
-            topic=connection.topic, message_encoding=connection.ext.serialization_format,
+            topic=connection.topic,
+            message_encoding=connection.ext.serialization_format,
             schema_id=self._schema_ids[connection.msgtype],
-            metadata={'offered_qos_profiles': offered_qos_profiles,
-                      'topic_type_hash': connection.digest})
+            metadata={
+                'offered_qos_profiles': offered_qos_profiles,
+                'topic_type_hash': connection.digest,
+            },
+        )
 
     def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
         """One message; ``timestamp`` [ns] is both its log and its publish time."""
-        self._mcap.add_message(channel_id=self._channel_ids[connection.id], log_time=timestamp,
-                               data=bytes(data), publish_time=timestamp)
+        self._mcap.add_message(
+            channel_id=self._channel_ids[connection.id],
+            log_time=timestamp,
+            data=bytes(data),
+            publish_time=timestamp,
+        )
 
     def close(self, version: int, metadata: str) -> None:
-        """Finish the file with rosbag2_storage_mcap's Metadata record ``rosbag2``: key
-        ``serialized_metadata`` = the YAML BagMetadata ``metadata``, then summary and footer."""
+        """
+        Finish the file with rosbag2_storage_mcap's Metadata record ``rosbag2``: key
+        ``serialized_metadata`` = the YAML BagMetadata ``metadata``, then summary and footer.
+        """
         bag_metadata = _with_ros_distro(yaml.safe_load(metadata))
         self._mcap.add_metadata('rosbag2', {'serialized_metadata': _dump_yaml(bag_metadata)})
         self._mcap.finish()
@@ -190,7 +235,8 @@ class McapChunkStorage:
 
 
 class BagWriter:
-    """rosbag2 MCAP bag writer: ``add_topic`` then ``write`` serialised messages, then ``close``.
+    """
+    rosbag2 MCAP bag writer: ``add_topic`` then ``write`` serialised messages, then ``close``.
 
     ``path`` is the bag directory; it is created, and must not exist as a non-empty directory.
     ``compression`` (``'zstd'``, ``'lz4'`` or ``'none'``) and ``chunk_size`` [bytes] are those
@@ -198,45 +244,63 @@ class BagWriter:
     ``custom_data`` (rosbag2's ``--custom-data KEY=VALUE``), e.g. what the run was.
     """
 
-    def __init__(self, path, compression: str = 'zstd', chunk_size: int = DEFAULT_CHUNK_SIZE,
-                 custom_data: dict | None = None):
+    def __init__(
+        self,
+        path,
+        compression: str = 'zstd',
+        chunk_size: int = DEFAULT_CHUNK_SIZE,
+        custom_data: dict | None = None,
+    ):
         if compression not in COMPRESSIONS:
             raise ValueError(
-                f'compression must be one of {sorted(COMPRESSIONS)}, not {compression!r}')
+                f'compression must be one of {sorted(COMPRESSIONS)}, not {compression!r}'
+            )
         if chunk_size <= 0:
             raise ValueError(f'chunk_size must be > 0 bytes, not {chunk_size}')
         self.path = Path(path)
         self._remove_empty_directory()
-        self._bag = Rosbag2Writer(self.path, version=METADATA_VERSION,
-                                  storage_plugin=StoragePlugin.MCAP)
-        self._bag.STORAGE_PLUGINS = {StoragePlugin.MCAP: functools.partial(
-            McapChunkStorage, compression=compression, chunk_size=chunk_size)}
+        self._bag = Rosbag2Writer(
+            self.path, version=METADATA_VERSION, storage_plugin=StoragePlugin.MCAP
+        )
+        self._bag.STORAGE_PLUGINS = {
+            StoragePlugin.MCAP: functools.partial(
+                McapChunkStorage, compression=compression, chunk_size=chunk_size
+            )
+        }
         for key, value in (custom_data or {}).items():
             self._bag.set_custom_data(str(key), str(value))
         try:
             self._bag.open()
         except OSError as error:
             # OSError(errno, ...) keeps the subclass (NotADirectoryError, PermissionError, ...).
-            raise OSError(error.errno, f'cannot create bag ({error.strerror})',
-                          error.filename or str(self.path)) from error
+            raise OSError(
+                error.errno,
+                f'cannot create bag ({error.strerror})',
+                error.filename or str(self.path),
+            ) from error
         self._topics: dict[str, tuple[Connection, OfferedQos]] = {}
         self._closed = False
 
     def _remove_empty_directory(self) -> None:
-        """Refuse a path that is a file or a non-empty directory; remove an empty directory,
-        which rosbags' writer then creates again (it refuses any existing path)."""
+        """
+        Refuse a path that is a file or a non-empty directory; remove an empty directory,
+        which rosbags' writer then creates again (it refuses any existing path).
+        """
         if not self.path.exists():
             return
         if not self.path.is_dir():
             raise FileExistsError(
-                errno.EEXIST, 'bag path exists and is not a directory', str(self.path))
+                errno.EEXIST, 'bag path exists and is not a directory', str(self.path)
+            )
         if any(self.path.iterdir()):
             raise FileExistsError(
-                errno.EEXIST, 'bag directory exists and is not empty', str(self.path))
+                errno.EEXIST, 'bag directory exists and is not empty', str(self.path)
+            )
         self.path.rmdir()
 
     def add_topic(self, name: str, type_name: str, qos: OfferedQos = OfferedQos()) -> None:
-        """Declare topic ``name`` of message type ``type_name`` (``'pkg/msg/Type'``).
+        """
+        Declare topic ``name`` of message type ``type_name`` (``'pkg/msg/Type'``).
 
         Its definition and hash come from rosbags' Jazzy type store: LookupError for a type
         that is not in it. Re-adding an identical topic is a no-op.
@@ -245,18 +309,22 @@ class BagWriter:
         if name in self._topics:
             connection, known_qos = self._topics[name]
             if (connection.msgtype, known_qos) != (type_name, qos):
-                raise ValueError(f'topic {name!r} already added to {self.path} '
-                                 f'as {connection.msgtype} with {known_qos}')
+                raise ValueError(
+                    f'topic {name!r} already added to {self.path} as {connection.msgtype} with '
+                    f'{known_qos}'
+                )
             return
         typestore = jazzy_typestore()
         if type_name not in typestore.fielddefs:
             raise LookupError(f'message type {type_name!r} is not in the Jazzy type store')
         connection = self._bag.add_connection(
-            name, type_name, typestore=typestore, offered_qos_profiles=[qos.as_rosbags_qos()])
+            name, type_name, typestore=typestore, offered_qos_profiles=[qos.as_rosbags_qos()]
+        )
         self._topics[name] = (connection, qos)
 
     def write(self, topic: str, serialized: bytes, log_time_ns: int) -> None:
-        """Append one CDR-serialised message of ``topic``.
+        """
+        Append one CDR-serialised message of ``topic``.
 
         ``log_time_ns`` is the receive time (rosbag2's recv_timestamp) in ns since the epoch of
         the clock recorded; it is the publish time (send_timestamp) too.
@@ -264,13 +332,15 @@ class BagWriter:
         self._check_open()
         if topic not in self._topics:
             raise ValueError(
-                f'unknown topic {topic!r} for bag {self.path}; call add_topic() first')
+                f'unknown topic {topic!r} for bag {self.path}; call add_topic() first'
+            )
         if log_time_ns < 0:
             raise ValueError(f'log_time_ns must be >= 0, not {log_time_ns}')
         self._bag.write(self._topics[topic][0], log_time_ns, serialized)
 
     def close(self) -> None:
-        """Finish the MCAP file (rosbag2 metadata record, summary, footer); write metadata.yaml.
+        """
+        Finish the MCAP file (rosbag2 metadata record, summary, footer); write metadata.yaml.
 
         Safe to call more than once.
         """
@@ -282,8 +352,9 @@ class BagWriter:
         written = yaml.safe_load(metadata_file.read_text(encoding='utf-8'))
         information = _with_ros_distro(written['rosbag2_bagfile_information'])
         staged = metadata_file.with_suffix('.yaml.tmp')
-        staged.write_text(_dump_yaml({'rosbag2_bagfile_information': information}),
-                          encoding='utf-8')
+        staged.write_text(
+            _dump_yaml({'rosbag2_bagfile_information': information}), encoding='utf-8'
+        )
         os.replace(staged, metadata_file)
 
     def _check_open(self) -> None:

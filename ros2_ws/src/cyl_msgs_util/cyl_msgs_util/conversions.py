@@ -1,17 +1,20 @@
-"""Conversions between the workbench's messages and numpy arrays; stamps as integer nanoseconds.
-
-/joint_states and /joint_commands are sensor_msgs/JointState (q1 rad, q2 and q3 m; effort N m or N);
-/desired is trajectory_msgs/JointTrajectory whose points carry q_d, dq_d, ddq_d at header.stamp + time_from_start.
 """
+Conversions between the workbench's messages and numpy arrays; stamps as integer nanoseconds.
+
+/joint_states and /joint_commands are sensor_msgs/JointState (q1 rad, q2 and q3 m; effort N m or
+N); /desired is trajectory_msgs/JointTrajectory whose points carry q_d, dq_d, ddq_d at header.stamp
++ time_from_start.
+"""
+
 from __future__ import annotations
 
-import numpy as np
 from builtin_interfaces.msg import Duration, Time
+import numpy as np
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from .interface import JOINT_NAMES, NS_PER_S, joint_order, stamp_to_ns  # noqa: F401 (re-exported)
+from .interface import JOINT_NAMES, joint_order, NS_PER_S, stamp_to_ns  # noqa: F401 (re-exported)
 
 
 def ns_to_time(ns: int) -> Time:
@@ -27,7 +30,10 @@ def clock_msg(ns: int) -> Clock:
 
 
 def joint_state_msg(ns: int, position=(), velocity=(), effort=()) -> JointState:
-    """A JointState for joint1..3 stamped ``ns``; empty fields stay empty (a command carries effort only)."""
+    """
+    A JointState for joint1..3 stamped ``ns``; empty fields
+    stay empty (a command carries effort only).
+    """
     msg = JointState()
     msg.header.stamp = ns_to_time(ns)
     msg.name = list(JOINT_NAMES)
@@ -38,25 +44,47 @@ def joint_state_msg(ns: int, position=(), velocity=(), effort=()) -> JointState:
 
 
 def joint_state_arrays(msg: JointState):
-    """(stamp_ns, q, dq, effort) of a state in joint1..3 order; ValueError if its joint names are not ours."""
+    """
+    (stamp_ns, q, dq, effort) of a state in joint1..3 order;
+    ValueError if its joint names are not ours.
+    """
     order = joint_order(msg.name)
     if order is None:
-        raise ValueError(f'joint names must be a permutation of {list(JOINT_NAMES)}, got {list(msg.name)}')
+        raise ValueError(
+            f'joint names must be a permutation of {list(JOINT_NAMES)}, got {list(msg.name)}'
+        )
 
     def field(values):
-        return np.asarray(values, dtype=float)[order] if len(values) == len(order) else np.asarray(values, float)
-    return stamp_to_ns(msg.header.stamp), field(msg.position), field(msg.velocity), field(msg.effort)
+        return (
+            np.asarray(values, dtype=float)[order]
+            if len(values) == len(order)
+            else np.asarray(values, float)
+        )
+
+    return (
+        stamp_to_ns(msg.header.stamp),
+        field(msg.position),
+        field(msg.velocity),
+        field(msg.effort),
+    )
 
 
 def desired_window_msg(start_ns: int, period_ns: int, samples) -> JointTrajectory:
-    """A JointTrajectory stamped ``start_ns`` with one point per control tick from ``samples`` [(q_d, dq_d, ddq_d)]."""
+    """
+    A JointTrajectory stamped ``start_ns`` with one point per
+    control tick from ``samples`` [(q_d, dq_d, ddq_d)].
+    """
     msg = JointTrajectory()
     msg.header.stamp = ns_to_time(start_ns)
     msg.joint_names = list(JOINT_NAMES)
     points = []
     for i, (q_d, dq_d, ddq_d) in enumerate(samples):
         point = JointTrajectoryPoint()
-        point.positions, point.velocities, point.accelerations = q_d.tolist(), dq_d.tolist(), ddq_d.tolist()
+        point.positions, point.velocities, point.accelerations = (
+            q_d.tolist(),
+            dq_d.tolist(),
+            ddq_d.tolist(),
+        )
         point.time_from_start = ns_to_duration(i * period_ns)
         points.append(point)
     msg.points = points
@@ -64,11 +92,21 @@ def desired_window_msg(start_ns: int, period_ns: int, samples) -> JointTrajector
 
 
 def desired_points(msg: JointTrajectory):
-    """Yield (stamp_ns, q_d, dq_d, ddq_d) for every point of a /desired message, in joint1..3 order."""
+    """
+    Yield (stamp_ns, q_d, dq_d, ddq_d) for every point of a
+    /desired message, in joint1..3 order.
+    """
     order = joint_order(msg.joint_names)
     if order is None:
-        raise ValueError(f'joint names must be a permutation of {list(JOINT_NAMES)}, got {list(msg.joint_names)}')
+        raise ValueError(
+            f'joint names must be a permutation of {list(JOINT_NAMES)}, got '
+            f'{list(msg.joint_names)}'
+        )
     start = stamp_to_ns(msg.header.stamp)
     for point in msg.points:
-        yield (start + stamp_to_ns(point.time_from_start), np.asarray(point.positions)[order],
-               np.asarray(point.velocities)[order], np.asarray(point.accelerations)[order])
+        yield (
+            start + stamp_to_ns(point.time_from_start),
+            np.asarray(point.positions)[order],
+            np.asarray(point.velocities)[order],
+            np.asarray(point.accelerations)[order],
+        )

@@ -1,11 +1,14 @@
-"""The graph's interface without ROS: topic names, their message types, joint order and stamps.
+"""
+The graph's interface without ROS: topic names, their message types, joint order and stamps.
 
 Importable where rclpy is not (offline analysis); ``qos`` and ``conversions`` build on it.
 """
+
 from __future__ import annotations
 
-#: The joints, in the order of every per-joint array of the workbench: q1 base rotation [rad], q2 radial
-#: extension [m], q3 vertical stroke [m].
+
+#: The joints, in the order of every per-joint array of the workbench: q1 base rotation [rad], q2
+#: radial extension [m], q3 vertical stroke [m].
 JOINT_NAMES = ('joint1', 'joint2', 'joint3')
 
 JOINT_STATES = '/joint_states'
@@ -26,7 +29,10 @@ NS_PER_S = 1_000_000_000
 
 
 def joint_order(names) -> list | None:
-    """Indices that put per-joint values named ``names`` in joint1..3 order; None unless a permutation."""
+    """
+    Indices that put per-joint values named ``names`` in
+    joint1..3 order; None unless a permutation.
+    """
     names = list(names)
     if names == list(JOINT_NAMES):
         return [0, 1, 2]
@@ -36,5 +42,8 @@ def joint_order(names) -> list | None:
 
 
 def stamp_to_ns(stamp) -> int:
-    """builtin_interfaces Time or Duration (anything with sec and nanosec) to integer nanoseconds."""
+    """
+    builtin_interfaces Time or Duration (anything with sec
+    and nanosec) to integer nanoseconds.
+    """
     return stamp.sec * NS_PER_S + stamp.nanosec

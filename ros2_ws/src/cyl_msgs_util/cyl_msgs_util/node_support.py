@@ -1,9 +1,11 @@
-"""What every node shell shares: declared parameters with descriptors, diagnostics, and ``main``.
+"""
+What every node shell shares: declared parameters with descriptors, diagnostics, and ``main``.
 
 A node's constants are ROS parameters declared from its parameter schema
 (``cyl_msgs_util.parameters``): with a description, read_only where they are, a range where one
 exists, and the schema's checks on every value, at start and when set at run time.
 """
+
 from __future__ import annotations
 
 import array
@@ -14,22 +16,36 @@ import sys
 import tempfile
 import time
 
-import rclpy
-import rclpy.context
-from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
-                                SetParametersResult)
-from rclpy.executors import ExternalShutdownException
-from rclpy.parameter import Parameter as RosParameter
-from rclpy.task import Future
-from rclpy.experimental.events_executor import EventsExecutor
-
 from cyl_msgs_util import qos
 from cyl_msgs_util.parameters import ParameterError, ParameterSchema, ParameterSpec
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    SetParametersResult,
+)
+import rclpy
+import rclpy.context
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental.events_executor import EventsExecutor
+from rclpy.parameter import Parameter as RosParameter
+from rclpy.task import Future
+
 
 EXIT_CONFIG_ERROR = 2
-ROS_TYPES = {kind: getattr(RosParameter.Type, kind.upper().replace('INT', 'INTEGER'))
-             for kind in ('bool', 'int', 'double', 'string', 'bool_array', 'int_array',
-                          'double_array', 'string_array')}
+ROS_TYPES = {
+    kind: getattr(RosParameter.Type, kind.upper().replace('INT', 'INTEGER'))
+    for kind in (
+        'bool',
+        'int',
+        'double',
+        'string',
+        'bool_array',
+        'int_array',
+        'double_array',
+        'string_array',
+    )
+}
 
 
 class ConfigurationError(ParameterError):
@@ -37,46 +53,65 @@ class ConfigurationError(ParameterError):
 
 
 def on_sim_time(node_options: dict) -> dict:
-    """``node_options`` with ``use_sim_time`` true unless the caller's overrides set it (every node
-    but the plant, the clock's source, runs on simulation time)."""
+    """
+    ``node_options`` with ``use_sim_time`` true unless the caller's overrides set it (every node
+    but the plant, the clock's source, runs on simulation time).
+    """
     overrides = list(node_options.get('parameter_overrides', []))
-    return node_options | {'parameter_overrides': [RosParameter('use_sim_time', value=True)] + overrides}
+    return node_options | {
+        'parameter_overrides': [RosParameter('use_sim_time', value=True)] + overrides
+    }
 
 
 def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
-    """The ParameterDescriptor of ``spec``: description (with the choices), read_only and, for a
-    number with bounds, its range (rclpy then refuses values outside it)."""
-    text = spec.description + (f" (one of: {', '.join(spec.choices)})" if spec.choices else '')
+    """
+    The ParameterDescriptor of ``spec``: description (with the choices), read_only and, for a
+    number with bounds, its range (rclpy then refuses values outside it).
+    """
+    text = spec.description + (f' (one of: {", ".join(spec.choices)})' if spec.choices else '')
     result = ParameterDescriptor(description=text, read_only=spec.read_only)
-    low, high = spec.range
+    low, high = spec.bounds
     if low is None and high is None:
         return result
     if spec.type == 'int':
-        result.integer_range = [IntegerRange(from_value=int(-2 ** 63 if low is None else low),
-                                             to_value=int(2 ** 63 - 1 if high is None else high))]
+        result.integer_range = [
+            IntegerRange(
+                from_value=int(-(2**63) if low is None else low),
+                to_value=int(2**63 - 1 if high is None else high),
+            )
+        ]
     elif spec.type == 'double':
-        result.floating_point_range = [FloatingPointRange(
-            from_value=float(-math.inf if low is None else low),
-            to_value=float(math.inf if high is None else high))]
+        result.floating_point_range = [
+            FloatingPointRange(
+                from_value=float(-math.inf if low is None else low),
+                to_value=float(math.inf if high is None else high),
+            )
+        ]
     return result
 
 
 def declare_parameters(node, schema: ParameterSchema, prefix: str = '', defaults=None) -> dict:
-    """Declare every parameter of ``schema`` on ``node`` (as ``<prefix>.<name>`` with a prefix)
+    """
+    Declare every parameter of ``schema`` on ``node`` (as ``<prefix>.<name>`` with a prefix)
     with its descriptor and default (``defaults``, by schema name, supply or replace some); return
     the checked values by schema name, None where unset. A refused value is a ConfigurationError
     naming the parameter; a value set later (``ros2 param set``) that the schema refuses is refused
-    with that message as the reason."""
+    with that message as the reason.
+    """
     values, specs = {}, {}
     for spec in schema:
         name = f'{prefix}.{spec.name}' if prefix else spec.name
         default = (defaults or {}).get(spec.name, spec.default)
-        initial = (ROS_TYPES[spec.type] if default is None
-                   else _ros_value(_checked(spec, name, default)))
+        initial = (
+            ROS_TYPES[spec.type] if default is None else _ros_value(_checked(spec, name, default))
+        )
         try:
             value = node.declare_parameter(name, initial, descriptor(spec)).value
-        except (rclpy.exceptions.InvalidParameterTypeException,
-                rclpy.exceptions.InvalidParameterValueException, TypeError) as error:
+        except (
+            rclpy.exceptions.InvalidParameterTypeException,
+            rclpy.exceptions.InvalidParameterValueException,
+            TypeError,
+        ) as error:
             raise ConfigurationError(f'parameter {name}: {error}') from None
         values[spec.name] = _checked(spec, name, value)
         specs[name] = spec
@@ -97,7 +132,7 @@ def _ros_value(value):
 def _checked(spec: ParameterSpec, name: str, value):
     if value is None:
         return None
-    if isinstance(value, array.array):      # rclpy gives DOUBLE_ARRAY, INTEGER_ARRAY that way
+    if isinstance(value, array.array):  # rclpy gives DOUBLE_ARRAY, INTEGER_ARRAY that way
         value = value.tolist()
     try:
         return spec.check(value, f'parameter {name}')
@@ -117,9 +152,12 @@ def _refuse_invalid(specs: dict, parameters) -> SetParametersResult:
 
 
 def print_help(node_class, args) -> None:
-    """``--help`` of a node executable: its module's description and every declared parameter with its
-    description and value (the node is built, with the given --ros-args, in a private context and a temporary
-    working directory, so that nothing it creates by default, such as a recorder's bag, is left behind)."""
+    """
+    ``--help`` of a node executable: its module's description and every declared parameter with its
+    description and value (the node is built, with the given --ros-args, in a private context and a
+    temporary working directory, so that nothing it creates by default, such as a recorder's bag,
+    is left behind).
+    """
     module = sys.modules.get(node_class.__module__)
     print((getattr(module, '__doc__', None) or node_class.__doc__ or '').strip() + '\n')
     context = rclpy.context.Context()
@@ -129,19 +167,23 @@ def print_help(node_class, args) -> None:
 
 
 def _print_parameters(node_class, context) -> None:
-    """Every parameter the node declares; a node (class) that refuses the given or default values still lists
-    what it declared before refusing, and the refusal follows the list."""
+    """
+    Every parameter the node declares; a node (class) that refuses the given or default values
+    still lists what it declared before refusing, and the refusal follows the list.
+    """
     refusal = None
     try:
         if isinstance(node_class, type):
-            node = node_class.__new__(node_class)     # kept even when __init__ raises part way through
+            node = node_class.__new__(
+                node_class
+            )  # kept even when __init__ raises part way through
             try:
                 node.__init__(context=context)
             except ConfigurationError as error:
-                if getattr(node, 'handle', None) is None:      # refused before the node existed
+                if getattr(node, 'handle', None) is None:  # refused before the node existed
                     raise
                 refusal = error
-        else:                                          # a factory
+        else:  # a factory
             node = node_class(context=context)
         print('parameters (set with --ros-args -p NAME:=VALUE or --params-file FILE):')
         for name, parameter in sorted(node.get_parameters_by_prefix('').items()):
@@ -154,12 +196,17 @@ def _print_parameters(node_class, context) -> None:
         context.try_shutdown()
 
 
-def spin_until(executor, finished, timeout: float | None = None, every=None, period: float = 0.05) -> bool:
-    """Spin ``executor`` until ``finished`` -- a Future (spun in C++ until it completes) or a callable that
-    returns True -- or the executor's context shuts down; ``every()`` is called about every ``period`` s.
+def spin_until(
+    executor, finished, timeout: float | None = None, every=None, period: float = 0.05
+) -> bool:
+    """
+    Spin ``executor`` until ``finished`` -- a Future (spun in C++ until it completes) or a callable
+    that returns True -- or the executor's context shuts down; ``every()`` is called about every
+    ``period`` s.
 
-    The one spin loop of the workbench's nodes and runners. True once finished; False when ``timeout`` s (wall
-    time) passed or the context shut down first."""
+    The one spin loop of the workbench's nodes and runners. True once finished; False when
+    ``timeout`` s (wall time) passed or the context shut down first.
+    """
     deadline = None if timeout is None else time.monotonic() + timeout
     future = finished if isinstance(finished, Future) else None
     done = future.done if future is not None else finished
@@ -182,12 +229,16 @@ def end(finished: Future, status: int = 0) -> None:
 
 
 def run_node(node_class, args=None) -> int:
-    """``main`` of a node executable: init, build, spin on an EventsExecutor until the node's ``finished``
-    future completes (its result is the exit status) or Ctrl-C; a node without one spins until shut down.
+    """
+    ``main`` of a node executable: init, build, spin on an EventsExecutor until the node's
+    ``finished`` future completes (its result is the exit status) or Ctrl-C; a node without one
+    spins until shut down.
 
-    ``-h`` / ``--help`` (before ``--ros-args``) prints the node's description and parameters instead."""
+    ``-h`` / ``--help`` (before ``--ros-args``) prints the node's description and parameters
+    instead.
+    """
     argv = sys.argv[1:] if args is None else list(args)
-    if {'-h', '--help'} & set(argv[:argv.index('--ros-args')] if '--ros-args' in argv else argv):
+    if {'-h', '--help'} & set(argv[: argv.index('--ros-args')] if '--ros-args' in argv else argv):
         try:
             print_help(node_class, argv)
         except ConfigurationError as error:
@@ -217,33 +268,49 @@ def run_node(node_class, args=None) -> int:
 
 
 class Diagnostics:
-    """Publishes one DiagnosticStatus named after the node on /diagnostics (diagnostic_msgs/DiagnosticArray)."""
+    """
+    Publishes one DiagnosticStatus named after the node on
+    /diagnostics (diagnostic_msgs/DiagnosticArray).
+    """
 
     OK, WARN, ERROR, STALE = (bytes([level]) for level in range(4))
 
     def __init__(self, node):
         from diagnostic_msgs.msg import DiagnosticArray
+
         self._node = node
         self._array_type = DiagnosticArray
         self.publisher = node.create_publisher(DiagnosticArray, qos.DIAGNOSTICS, 10)
 
     def report(self, level: bytes, message: str, **values) -> None:
         from diagnostic_msgs.msg import DiagnosticStatus, KeyValue
-        status = DiagnosticStatus(level=level, name=self._node.get_fully_qualified_name(), message=message,
-                                  hardware_id='cyl_manipulator',
-                                  values=[KeyValue(key=k, value=str(v)) for k, v in values.items()])
+
+        status = DiagnosticStatus(
+            level=level,
+            name=self._node.get_fully_qualified_name(),
+            message=message,
+            hardware_id='cyl_manipulator',
+            values=[KeyValue(key=k, value=str(v)) for k, v in values.items()],
+        )
         array = self._array_type(status=[status])
         array.header.stamp = self._node.get_clock().now().to_msg()
         self.publisher.publish(array)
 
 
 def guarded(node, callback):
-    """``callback`` wrapped so that no exception escapes into the executor: it is logged (throttled) instead."""
+    """
+    ``callback`` wrapped so that no exception escapes into the
+    executor: it is logged (throttled) instead.
+    """
+
     def wrapper(*args):
         try:
             return callback(*args)
-        except Exception as error:          # noqa: BLE001 - a callback must never take the node down
-            node.get_logger().error(f'{callback.__name__} failed: {type(error).__name__}: {error}',
-                                    throttle_duration_sec=1.0)
+        except Exception as error:  # noqa: BLE001 - a callback must never take the node down
+            node.get_logger().error(
+                f'{callback.__name__} failed: {type(error).__name__}: {error}',
+                throttle_duration_sec=1.0,
+            )
+
     wrapper.__name__ = callback.__name__
     return wrapper

@@ -1,4 +1,5 @@
-"""Declarative parameter schemas, ROS-free: generate_parameter_library's YAML, loaded and checked.
+"""
+Declarative parameter schemas, ROS-free: generate_parameter_library's YAML, loaded and checked.
 
 A schema file holds one top-level key, its namespace, mapping each parameter to its definition::
 
@@ -22,29 +23,37 @@ supplies it (``declare_parameters``).
 value object: a frozen dataclass generated from the schema (dotted names are nested dataclasses).
 The ROS declarations with descriptors are in ``node_support``.
 """
+
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 import functools
 import importlib.resources
 import math
-from dataclasses import dataclass
 from pathlib import Path
 
 import yaml
+
 
 SCALAR_TYPES = ('bool', 'int', 'double', 'string')
 TYPES = SCALAR_TYPES + tuple(f'{kind}_array' for kind in SCALAR_TYPES)
 VALIDATORS = ('bounds<>', 'gt<>', 'gt_eq<>', 'lt<>', 'lt_eq<>', 'one_of<>', 'fixed_size<>')
 DEFINITION_KEYS = ('default_value', 'description', 'read_only', 'type', 'validation')
-_ONE = {'bool': 'true or false', 'int': 'a whole number', 'double': 'a number',
-        'string': 'a string'}
+_ONE = {
+    'bool': 'true or false',
+    'int': 'a whole number',
+    'double': 'a number',
+    'string': 'a string',
+}
 _MANY = {'bool': 'booleans', 'int': 'whole numbers', 'double': 'numbers', 'string': 'strings'}
 #: the one-sided bounds: validator -> (test, words for the bound a)
-_LIMITS = {'gt<>': (lambda x, a: x > a, lambda a: 'positive' if a == 0 else f'> {a}'),
-           'gt_eq<>': (lambda x, a: x >= a, lambda a: f'>= {a}'),
-           'lt<>': (lambda x, a: x < a, lambda a: f'< {a}'),
-           'lt_eq<>': (lambda x, a: x <= a, lambda a: f'<= {a}')}
+_LIMITS = {
+    'gt<>': (lambda x, a: x > a, lambda a: 'positive' if a == 0 else f'> {a}'),
+    'gt_eq<>': (lambda x, a: x >= a, lambda a: f'>= {a}'),
+    'lt<>': (lambda x, a: x < a, lambda a: f'< {a}'),
+    'lt_eq<>': (lambda x, a: x <= a, lambda a: f'<= {a}'),
+}
 
 
 class ParameterError(ValueError):
@@ -56,11 +65,11 @@ class ParameterSpec:
     """One parameter: name (dotted when nested), type, description, default and validation."""
 
     name: str
-    type: str
+    type: str  # noqa: A003 (the schema key of generate_parameter_library)
     description: str
-    default: object = None        #: None: no default_value
+    default: object = None  #: None: no default_value
     read_only: bool = False
-    validation: tuple = ()        #: (validator, arguments) pairs, in file order
+    validation: tuple = ()  #: (validator, arguments) pairs, in file order
 
     @property
     def is_array(self) -> bool:
@@ -85,7 +94,7 @@ class ParameterSpec:
         return self.argument('fixed_size<>')
 
     @property
-    def range(self) -> tuple:
+    def bounds(self) -> tuple:
         """(lowest, highest) allowed value, None where unbounded (a strict bound as inclusive)."""
         bounds = dict(self.validation).get('bounds<>', (None, None))
         lows = [self.argument(v) for v in ('gt<>', 'gt_eq<>') if self.argument(v) is not None]
@@ -93,31 +102,39 @@ class ParameterSpec:
         return (lows or bounds[:1])[0], (highs or bounds[1:])[0]
 
     def check(self, value, subject: str | None = None):
-        """``value`` converted (a double from an int, an array to a tuple), or ParameterError
-        naming ``subject`` (default: ``parameter <name>``) and what is allowed."""
+        """
+        ``value`` converted (a double from an int, an array to a tuple), or ParameterError
+        naming ``subject`` (default: ``parameter <name>``) and what is allowed.
+        """
         subject = subject or f'parameter {self.name}'
         if not self.is_array:
             return self._check_element(value, subject, value)
         if not isinstance(value, (list, tuple)) or self.size not in (None, len(value)):
             count = '' if self.size is None else f'{self.size} '
-            raise ParameterError(f'{subject} must be a list of {count}{_MANY[self.element_type]}, '
-                                 f'got {value!r}')
+            raise ParameterError(
+                f'{subject} must be a list of {count}{_MANY[self.element_type]}, got {value!r}'
+            )
         return tuple(self._check_element(element, subject, value) for element in value)
 
     def _check_element(self, element, subject: str, value):
         kind = self.element_type
         numeric = isinstance(element, (int, float)) and not isinstance(element, bool)
         whole = numeric and math.isfinite(element) and int(element) == element
-        fits = {'bool': isinstance(element, bool), 'string': isinstance(element, str),
-                'double': numeric, 'int': whole}
+        fits = {
+            'bool': isinstance(element, bool),
+            'string': isinstance(element, str),
+            'double': numeric,
+            'int': whole,
+        }
         if not fits[kind]:
             words = f'a list of {_MANY[kind]}' if self.is_array else _ONE[kind]
             raise ParameterError(f'{subject} must be {words}, got {value!r}')
         if kind == 'double' and not math.isfinite(element):
             raise ParameterError(f'{subject} must be finite, got {value!r}')
         if self.choices is not None and element not in self.choices:
-            raise ParameterError(f"{subject} must be one of {', '.join(map(str, self.choices))}, "
-                                 f'got {value!r}')
+            raise ParameterError(
+                f'{subject} must be one of {", ".join(map(str, self.choices))}, got {value!r}'
+            )
         if numeric:
             each = ' (every entry)' * self.is_array
             self._check_bounds(element, f'{subject} must be', each, value)
@@ -138,8 +155,8 @@ class ParameterSchema:
     """The parameters of one node (or of the scenario), in file order."""
 
     namespace: str
-    specs: dict                   #: name -> ParameterSpec
-    origin: tuple = ()            #: (package, name) of a ``package_schema``: values pickle by it
+    specs: dict  #: name -> ParameterSpec
+    origin: tuple = ()  #: (package, name) of a ``package_schema``: values pickle by it
 
     def __iter__(self):
         return iter(self.specs.values())
@@ -165,8 +182,10 @@ class ParameterSchema:
         """``values`` (of some parameters, by name) checked, converted; unknown names refused."""
         unknown = sorted(set(values) - set(self.specs))
         if unknown:
-            raise ParameterError(f"unknown {self.namespace} parameter {unknown[0]}; allowed: "
-                                 f"{', '.join(self.names)}")
+            raise ParameterError(
+                f'unknown {self.namespace} parameter {unknown[0]}; allowed: '
+                f'{", ".join(self.names)}'
+            )
         return {name: self.specs[name].check(value) for name, value in values.items()}
 
     @functools.cached_property
@@ -198,18 +217,23 @@ def _values_class(class_name: str, names) -> type:
             fields.append(head)
         if rest:
             groups.setdefault(head, []).append(rest)
-    nested = {head: _values_class(class_name + _class_name(head), rest)
-              for head, rest in groups.items()}
+    nested = {
+        head: _values_class(class_name + _class_name(head), rest) for head, rest in groups.items()
+    }
     typed = [(name, nested.get(name, object)) for name in fields]
-    return dataclasses.make_dataclass(class_name, typed, frozen=True,
-                                      namespace={'_groups': nested})
+    return dataclasses.make_dataclass(
+        class_name, typed, frozen=True, namespace={'_groups': nested}
+    )
 
 
 def _build(cls: type, values: dict):
     direct = {name: value for name, value in values.items() if '.' not in name}
     for head, group in cls._groups.items():
-        members = {name.partition('.')[2]: value for name, value in values.items()
-                   if name.startswith(head + '.')}
+        members = {
+            name.partition('.')[2]: value
+            for name, value in values.items()
+            if name.startswith(head + '.')
+        }
         direct[head] = _build(group, members)
     return cls(**direct)
 
@@ -235,9 +259,10 @@ def _rebuild(origin: tuple, names: tuple, values: dict):
 def schema_from_mapping(data, source: str) -> ParameterSchema:
     """The schema in ``data``, a schema file's content; ``source`` names the file in errors."""
     if not isinstance(data, dict) or len(data) != 1:
-        raise ParameterError(f'parameter schema {source} must hold one namespace mapping, '
-                             f'got {data!r}')
-    (namespace, tree), = data.items()
+        raise ParameterError(
+            f'parameter schema {source} must hold one namespace mapping, got {data!r}'
+        )
+    ((namespace, tree),) = data.items()
     specs = {}
     _collect(tree, '', f'parameter schema {source}', specs)
     return ParameterSchema(str(namespace), specs)
@@ -259,24 +284,32 @@ def _collect(tree, prefix: str, where: str, specs: dict) -> None:
 def _spec(name: str, definition: dict, where: str) -> ParameterSpec:
     unknown = sorted(set(definition) - set(DEFINITION_KEYS))
     if unknown:
-        raise ParameterError(f"{where}: unknown key {unknown[0]}; allowed: "
-                             f"{', '.join(DEFINITION_KEYS)}")
+        raise ParameterError(
+            f'{where}: unknown key {unknown[0]}; allowed: {", ".join(DEFINITION_KEYS)}'
+        )
     if definition['type'] not in TYPES:
-        raise ParameterError(f"{where}: type must be one of {', '.join(TYPES)}, "
-                             f"got {definition['type']!r}")
+        raise ParameterError(
+            f'{where}: type must be one of {", ".join(TYPES)}, got {definition["type"]!r}'
+        )
     validation = definition.get('validation') or {}
     for validator, arguments in validation.items():
         if validator not in VALIDATORS:
-            raise ParameterError(f"{where}: unknown validator {validator}; allowed: "
-                                 f"{', '.join(VALIDATORS)}")
+            raise ParameterError(
+                f'{where}: unknown validator {validator}; allowed: {", ".join(VALIDATORS)}'
+            )
         if not isinstance(arguments, list) or not arguments:
-            raise ParameterError(f'{where}: the arguments of {validator} must be a list, '
-                                 f'got {arguments!r}')
+            raise ParameterError(
+                f'{where}: the arguments of {validator} must be a list, got {arguments!r}'
+            )
     if not str(definition.get('description') or '').strip():
         raise ParameterError(f'{where}: a description is required')
-    spec = ParameterSpec(name, definition['type'], definition['description'].strip(),
-                         read_only=bool(definition.get('read_only', False)),
-                         validation=tuple(validation.items()))
+    spec = ParameterSpec(
+        name,
+        definition['type'],
+        definition['description'].strip(),
+        read_only=bool(definition.get('read_only', False)),
+        validation=tuple(validation.items()),
+    )
     default = definition.get('default_value')
     if default is None:
         return spec

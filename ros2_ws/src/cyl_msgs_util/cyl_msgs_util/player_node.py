@@ -1,19 +1,34 @@
-"""``player``: republishes a bag's messages, as stored and never deserialised, with their recorded timing.
-
-Messages go out in log-time order, message k at ``start + (log_time_k - log_time_0) / rate`` of wall time, on a
-``TICK_PERIOD`` wall timer (so within about one tick of that). The recorder's log time is the receive time on
-the system clock, and /clock is republished like any topic: nodes with ``use_sim_time`` follow the bag's
-simulation time, paced as it was recorded. Header stamps are left as recorded.
-
-Publishers use the types stored in the bag and the QoS of ``recorder_node.topic_qos``; they are created before
-the first message and ``start_delay`` s of wall time pass before it, for subscribers to discover them.
 """
+``player``: republishes a bag's messages, as stored and never deserialised, with their recorded
+timing.
+
+Messages go out in log-time order, message k at ``start + (log_time_k - log_time_0) / rate`` of
+wall time, on a ``TICK_PERIOD`` wall timer (so within about one tick of that). The recorder's log
+time is the receive time on the system clock, and /clock is republished like any topic: nodes with
+``use_sim_time`` follow the bag's simulation time, paced as it was recorded. Header stamps are left
+as recorded.
+
+Publishers use the types stored in the bag and the QoS of ``recorder_node.topic_qos``; they are
+created before the first message and ``start_delay`` s of wall time pass before it, for subscribers
+to discover them.
+"""
+
 from __future__ import annotations
 
 import time
 
-import rclpy
+from cyl_msgs_util.bag_reader import bag_info, message_class, read_bag
+from cyl_msgs_util.node_support import (
+    ConfigurationError,
+    declare_settings,
+    end,
+    run_node,
+    spin_until,
+)
+from cyl_msgs_util.parameters import package_schema
+from cyl_msgs_util.recorder_node import topic_qos
 from mcap.exceptions import McapError
+import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.experimental.events_executor import EventsExecutor
@@ -21,22 +36,19 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.task import Future
 
-from cyl_msgs_util.bag_reader import bag_info, message_class, read_bag
-from cyl_msgs_util.node_support import (ConfigurationError, declare_settings, end, run_node,
-                                        spin_until)
-from cyl_msgs_util.parameters import package_schema
-from cyl_msgs_util.recorder_node import topic_qos
 
-TICK_PERIOD = 0.001   # s of wall time between checks for due messages
+TICK_PERIOD = 0.001  # s of wall time between checks for due messages
 PLAYER_PARAMETERS = package_schema('cyl_msgs_util', 'player')
-START_DELAY = PLAYER_PARAMETERS['start_delay'].default   #: default wait for the first message [s]
+START_DELAY = PLAYER_PARAMETERS['start_delay'].default  #: default wait for the first message [s]
 
 
 class PlayerNode(Node):
-    """Thin shell around ``bag_reader.read_bag``: one publisher per recorded topic, raw bytes republished.
+    """
+    Thin shell around ``bag_reader.read_bag``: one publisher per recorded topic, raw bytes
+    republished.
 
-    ``counts`` holds the messages published per topic; ``finished`` completes after the last one (unless
-    ``loop``).
+    ``counts`` holds the messages published per topic; ``finished`` completes after the last one
+    (unless ``loop``).
     """
 
     def __init__(self, **node_options):
@@ -46,14 +58,14 @@ class PlayerNode(Node):
             raise ConfigurationError('parameter bag: no bag given')
         try:
             recorded = bag_info(settings.bag)['topics']
-        except (OSError, McapError) as error:      # no such bag, or not an MCAP file
+        except (OSError, McapError) as error:  # no such bag, or not an MCAP file
             message = f'parameter bag: cannot read {settings.bag}: {error}'
             raise ConfigurationError(message) from None
         requested = [self.resolve_topic_name(topic) for topic in settings.topics or () if topic]
         selected = requested or list(recorded)
         missing = [topic for topic in selected if topic not in recorded]
         if missing:
-            self.get_logger().warning(f"not in {settings.bag}: {', '.join(missing)}")
+            self.get_logger().warning(f'not in {settings.bag}: {", ".join(missing)}')
         self.topics = [topic for topic in selected if topic in recorded]
         self.publishers_by_topic = {}
         for topic in self.topics:
@@ -61,34 +73,52 @@ class PlayerNode(Node):
             try:
                 msg_type = message_class(type_name)
             except (ImportError, AttributeError, ValueError) as error:
-                raise ConfigurationError(f'bag {settings.bag}: topic {topic}: message type '
-                                         f'{type_name!r} is not installed ({error})') from None
-            self.publishers_by_topic[topic] = self.create_publisher(msg_type, topic, topic_qos(topic))
+                raise ConfigurationError(
+                    f'bag {settings.bag}: topic {topic}: message type {type_name!r} is not '
+                    f'installed ({error})'
+                ) from None
+            self.publishers_by_topic[topic] = self.create_publisher(
+                msg_type, topic, topic_qos(topic)
+            )
         self.counts = dict.fromkeys(self.topics, 0)
-        self.finished = Future()     #: completes after the last message (result: the exit status)
+        self.finished = Future()  #: completes after the last message (result: the exit status)
         if sum(recorded[topic]['message_count'] for topic in self.topics) == 0:
             self.get_logger().warning(f'nothing to replay in {settings.bag}')
             end(self.finished)
             return
         self.start(time.monotonic_ns() + round(settings.start_delay * 1e9))
-        # Wall clock: the player publishes /clock itself, so a timer on simulation time would never fire.
-        self.timer = self.create_timer(TICK_PERIOD, self.publish_due, clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self.get_logger().info(f"replaying {', '.join(self.topics)} from {settings.bag} "
-                               f"at rate {settings.rate:g}")
+        # Wall clock: the player publishes /clock itself, so a timer on simulation time would never
+        # fire.
+        self.timer = self.create_timer(
+            TICK_PERIOD, self.publish_due, clock=Clock(clock_type=ClockType.STEADY_TIME)
+        )
+        self.get_logger().info(
+            f'replaying {", ".join(self.topics)} from {settings.bag} at rate {settings.rate:g}'
+        )
 
     def start(self, wall_start_ns: int) -> None:
-        """Play the bag from its first message, which is due at ``wall_start_ns`` (time.monotonic_ns)."""
+        """
+        Play the bag from its first message, which is due at
+        ``wall_start_ns`` (time.monotonic_ns).
+        """
         self.messages = read_bag(self.settings.bag, self.topics)
         self.pending = next(self.messages)
         self.bag_start_ns = self.pending.log_time_ns
         self.wall_start_ns = wall_start_ns
 
     def publish_due(self) -> None:
-        """Publish every message whose log-time offset, divided by ``rate``, has elapsed on the wall clock."""
+        """
+        Publish every message whose log-time offset, divided by
+        ``rate``, has elapsed on the wall clock.
+        """
         now_ns = time.monotonic_ns()
         bag_elapsed_ns = (now_ns - self.wall_start_ns) * self.settings.rate
-        while self.pending is not None and self.pending.log_time_ns - self.bag_start_ns <= bag_elapsed_ns:
-            # Publisher.publish takes bytes as a serialised message (rcl_publish_serialized_message).
+        while (
+            self.pending is not None
+            and self.pending.log_time_ns - self.bag_start_ns <= bag_elapsed_ns
+        ):
+            # Publisher.publish takes bytes as a serialised message
+            # (rcl_publish_serialized_message).
             self.publishers_by_topic[self.pending.topic].publish(self.pending.raw)
             self.counts[self.pending.topic] += 1
             self.pending = next(self.messages, None)
@@ -99,15 +129,19 @@ class PlayerNode(Node):
         else:
             self.timer.cancel()
             end(self.finished)
-            self.get_logger().info(f'replayed {sum(self.counts.values())} messages from '
-                                   f'{self.settings.bag}')
+            self.get_logger().info(
+                f'replayed {sum(self.counts.values())} messages from {self.settings.bag}'
+            )
 
 
 def replay(bag, rate: float = 1.0, topics=None, context: Context | None = None) -> dict[str, int]:
-    """Play ``bag`` once at ``rate`` (``topics``: None for all); return the messages published per topic.
+    """
+    Play ``bag`` once at ``rate`` (``topics``: None for all); return the messages published per
+    topic.
 
-    ``context``: an initialised rclpy Context to publish in; None creates one (domain ``ROS_DOMAIN_ID``) for the
-    replay and shuts it down after. Raises ConfigurationError for an unreadable bag.
+    ``context``: an initialised rclpy Context to publish in; None creates one (domain
+    ``ROS_DOMAIN_ID``) for the replay and shuts it down after. Raises ConfigurationError for an
+    unreadable bag.
     """
     owned = context is None
     if owned:

@@ -1,34 +1,40 @@
-"""``recorder``: records topics, as received and never deserialised, into a rosbag2 MCAP bag (``bag_writer``).
+"""
+``recorder``: records topics, as received and never deserialised, into a rosbag2 MCAP bag
+(``bag_writer``).
 
 What lands in the bag:
-- the message bytes exactly as they arrived: a ``raw=True`` subscription takes the CDR payload off the wire
-  (encapsulation header included, no padding junk: unlike ``rclpy.serialization.serialize_message``, whose
-  buffer is the rmw size estimate with uninitialised alignment and trailing bytes), so rosbags'
-  ``deserialize_cdr``, which refuses trailing bytes, reads them;
-- log time = receive time on the system clock [ns since the epoch], never simulation time. A lockstep run
-  publishes many messages per /clock tick faster than real time, so sim-time log times would tie; header stamps
-  are not readable without deserialising. /clock is recorded like any topic, so a replay that follows log time
-  (``player_node``, ``ros2 bag play``) republishes the run's simulation time with its original wall timing.
+- the message bytes exactly as they arrived: a ``raw=True`` subscription takes the CDR payload off
+  the wire (encapsulation header included, no padding junk: unlike
+  ``rclpy.serialization.serialize_message``, whose buffer is the rmw size estimate with
+  uninitialised alignment and trailing bytes), so rosbags' ``deserialize_cdr``, which refuses
+  trailing bytes, reads them;
+- log time = receive time on the system clock [ns since the epoch], never simulation time. A
+  lockstep run publishes many messages per /clock tick faster than real time, so sim-time log times
+  would tie; header stamps are not readable without deserialising. /clock is recorded like any
+  topic, so a replay that follows log time (``player_node``, ``ros2 bag play``) republishes the
+  run's simulation time with its original wall timing.
 
-The workbench topics have fixed types and the QoS of ``cyl_msgs_util.qos``; any other topic is subscribed once
-a publisher has appeared on it (graph polled every ``DISCOVERY_PERIOD`` s), with rosbag2's QoS rule.
+The workbench topics have fixed types and the QoS of ``cyl_msgs_util.qos``; any other topic is
+subscribed once a publisher has appeared on it (graph polled every ``DISCOVERY_PERIOD`` s), with
+rosbag2's QoS rule.
 """
+
 from __future__ import annotations
 
 import functools
 import signal
 import time
 
+from cyl_msgs_util import qos
+from cyl_msgs_util.bag_reader import message_class
+from cyl_msgs_util.bag_writer import BagWriter, DEFAULT_CHUNK_SIZE, OfferedQos
+from cyl_msgs_util.node_support import ConfigurationError, declare_settings, end, run_node
+from cyl_msgs_util.parameters import package_schema
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 
-from cyl_msgs_util import qos
-from cyl_msgs_util.bag_reader import message_class
-from cyl_msgs_util.bag_writer import DEFAULT_CHUNK_SIZE, BagWriter, OfferedQos
-from cyl_msgs_util.node_support import ConfigurationError, declare_settings, end, run_node
-from cyl_msgs_util.parameters import package_schema
 
 #: Message type and publisher QoS of the workbench's own topics.
 WORKBENCH_TOPICS = {
@@ -38,75 +44,109 @@ WORKBENCH_TOPICS = {
     qos.CLOCK: ('rosgraph_msgs/msg/Clock', qos.CLOCK_QOS),
 }
 DEFAULT_TOPICS = list(WORKBENCH_TOPICS)
-#: QoS for any other topic; reliability and durability are then adapted to the publishers (``adapted_qos``).
-OTHER_TOPIC_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
-#: Subscription history [messages per topic]. Depth is not part of QoS matching, so it is the recorder's own:
-#: with KEEP_LAST the reader drops the oldest untaken sample when its history is full, even when reliable (a
-#: 100-deep history kept 100 to 320 of a 3000-message burst published in process). Fast DDS allocates history
-#: samples as they fill: 10 000 cost a few MB here.
+#: QoS for any other topic; reliability and durability are then adapted to the publishers
+#: (``adapted_qos``).
+OTHER_TOPIC_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1000,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+#: Subscription history [messages per topic]. Depth is not part of QoS matching, so it is the
+#: recorder's own: with KEEP_LAST the reader drops the oldest untaken sample when its history is
+#: full, even when reliable (a 100-deep history kept 100 to 320 of a 3000-message burst published
+#: in process). Fast DDS allocates history samples as they fill: 10 000 cost a few MB here.
 RECEIVE_DEPTH = 10_000
-DISCOVERY_PERIOD = 0.1   # s of wall time between graph polls for topics outside the workbench
+DISCOVERY_PERIOD = 0.1  # s of wall time between graph polls for topics outside the workbench
 RECORDER_PARAMETERS = package_schema('cyl_msgs_util', 'recorder')
 EXIT_WRITE_ERROR = 1
 
 
 def topic_qos(topic: str) -> QoSProfile:
-    """The QoS publishers of ``topic`` offer in the workbench (``OTHER_TOPIC_QOS`` for other topics)."""
+    """
+    The QoS publishers of ``topic`` offer in the workbench
+    (``OTHER_TOPIC_QOS`` for other topics).
+    """
     return WORKBENCH_TOPICS.get(topic, (None, OTHER_TOPIC_QOS))[1]
 
 
 def receiving_qos(profile: QoSProfile) -> QoSProfile:
     """``profile``'s reliability and durability with a ``RECEIVE_DEPTH``-deep history."""
-    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=RECEIVE_DEPTH, reliability=profile.reliability,
-                      durability=profile.durability)
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=RECEIVE_DEPTH,
+        reliability=profile.reliability,
+        durability=profile.durability,
+    )
 
 
 def adapted_qos(publishers) -> QoSProfile:
-    """``OTHER_TOPIC_QOS`` made compatible with every publisher (``TopicEndpointInfo`` list).
+    """
+    ``OTHER_TOPIC_QOS`` made compatible with every publisher (``TopicEndpointInfo`` list).
 
-    rosbag2's rule (rosbag2_transport qos.cpp, ``adapt_request_to_offers``): reliable only if every publisher
-    offers reliable, transient local only if every publisher offers it (then their stored messages arrive too).
+    rosbag2's rule (rosbag2_transport qos.cpp, ``adapt_request_to_offers``): reliable only if every
+    publisher offers reliable, transient local only if every publisher offers it (then their stored
+    messages arrive too).
     """
     offered = [publisher.qos_profile for publisher in publishers]
     reliable = all(profile.reliability == ReliabilityPolicy.RELIABLE for profile in offered)
-    transient_local = all(profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for profile in offered)
+    transient_local = all(
+        profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for profile in offered
+    )
     return QoSProfile(
-        history=HistoryPolicy.KEEP_LAST, depth=OTHER_TOPIC_QOS.depth,
+        history=HistoryPolicy.KEEP_LAST,
+        depth=OTHER_TOPIC_QOS.depth,
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
-        durability=DurabilityPolicy.TRANSIENT_LOCAL if transient_local else DurabilityPolicy.VOLATILE)
+        durability=DurabilityPolicy.TRANSIENT_LOCAL
+        if transient_local
+        else DurabilityPolicy.VOLATILE,
+    )
 
 
 class RecorderNode(Node):
-    """Thin shell around ``bag_writer.BagWriter``: one raw subscription per topic, one bag per node.
+    """
+    Thin shell around ``bag_writer.BagWriter``: one raw subscription per topic, one bag per node.
 
-    ``counts`` holds the messages written per topic. ``destroy_node`` (or ``close``) finalises the bag. A write
-    error (disk full) is logged and ends the node: ``finished`` completes with ``EXIT_WRITE_ERROR``.
+    ``counts`` holds the messages written per topic. ``destroy_node`` (or ``close``) finalises the
+    bag. A write error (disk full) is logged and ends the node: ``finished`` completes with
+    ``EXIT_WRITE_ERROR``.
     """
 
     def __init__(self, **node_options):
         super().__init__('recorder', **node_options)
-        settings = declare_settings(self, RECORDER_PARAMETERS, topics=DEFAULT_TOPICS,
-                                    output=time.strftime('bags/run_%Y%m%d_%H%M%S'),
-                                    chunk_size=DEFAULT_CHUNK_SIZE)
+        settings = declare_settings(
+            self,
+            RECORDER_PARAMETERS,
+            topics=DEFAULT_TOPICS,
+            output=time.strftime('bags/run_%Y%m%d_%H%M%S'),
+            chunk_size=DEFAULT_CHUNK_SIZE,
+        )
         self.output = settings.output
         try:
             custom_data = dict(pair.split('=', 1) for pair in settings.custom_data if pair)
         except ValueError:
-            raise ConfigurationError('parameter custom_data: entries must be KEY=VALUE, got '
-                                     f'{list(settings.custom_data)!r}') from None
+            raise ConfigurationError(
+                'parameter custom_data: entries must be KEY=VALUE, got '
+                f'{list(settings.custom_data)!r}'
+            ) from None
         topics = list(dict.fromkeys(self.resolve_topic_name(t) for t in settings.topics if t))
         if not topics:
             raise ConfigurationError('parameter topics: no topic to record')
         try:
-            self.writer = BagWriter(self.output, compression=settings.compression,
-                                    chunk_size=settings.chunk_size, custom_data=custom_data)
+            self.writer = BagWriter(
+                self.output,
+                compression=settings.compression,
+                chunk_size=settings.chunk_size,
+                custom_data=custom_data,
+            )
         except OSError as error:
-            raise ConfigurationError(f'parameter output: cannot record to {error.filename or self.output}: '
-                                     f'{error.strerror or error}') from None
+            raise ConfigurationError(
+                f'parameter output: cannot record to {error.filename or self.output}: '
+                f'{error.strerror or error}'
+            ) from None
         self.counts: dict[str, int] = {}
         self.closed = False
-        self.finished = Future()     #: completes when recording ends (result: the exit status)
+        self.finished = Future()  #: completes when recording ends (result: the exit status)
         self.undiscovered = [topic for topic in topics if topic not in WORKBENCH_TOPICS]
         for topic in topics:
             if topic in WORKBENCH_TOPICS:
@@ -114,34 +154,58 @@ class RecorderNode(Node):
                 self.subscribe(topic, type_name, profile, OfferedQos.from_rclpy(profile))
         if self.undiscovered:
             # Wall clock: with use_sim_time, a node timer would not fire before /clock arrives.
-            self.discovery_timer = self.create_timer(DISCOVERY_PERIOD, self.discover_topics,
-                                                     clock=Clock(clock_type=ClockType.STEADY_TIME))
+            self.discovery_timer = self.create_timer(
+                DISCOVERY_PERIOD,
+                self.discover_topics,
+                clock=Clock(clock_type=ClockType.STEADY_TIME),
+            )
             self.discover_topics()
-        self.get_logger().info(f"recording {', '.join(topics)} to {self.output} "
-                               f"({settings.compression})")
+        self.get_logger().info(
+            f'recording {", ".join(topics)} to {self.output} ({settings.compression})'
+        )
 
-    def subscribe(self, topic: str, type_name: str, profile: QoSProfile, offered: OfferedQos) -> None:
+    def subscribe(
+        self, topic: str, type_name: str, profile: QoSProfile, offered: OfferedQos
+    ) -> None:
         """Add ``topic`` to the bag and subscribe to its serialised messages."""
         self.writer.add_topic(topic, type_name, offered)
         self.counts[topic] = 0
-        self.create_subscription(message_class(type_name), topic, functools.partial(self.on_message, topic),
-                                 receiving_qos(profile), raw=True)
+        self.create_subscription(
+            message_class(type_name),
+            topic,
+            functools.partial(self.on_message, topic),
+            receiving_qos(profile),
+            raw=True,
+        )
 
     def discover_topics(self) -> None:
-        """Subscribe to the requested topics outside the workbench that have a publisher of one type."""
+        """
+        Subscribe to the requested topics outside the
+        workbench that have a publisher of one type.
+        """
         advertised = dict(self.get_topic_names_and_types())
         for topic in [topic for topic in self.undiscovered if topic in advertised]:
             publishers = self.get_publishers_info_by_topic(topic)
             if not publishers:
-                continue                     # only subscribers so far: no offered QoS to adapt to
+                continue  # only subscribers so far: no offered QoS to adapt to
             if len(advertised[topic]) != 1:
-                self.get_logger().warning(f'not recording {topic}: several types {advertised[topic]}', once=True)
+                self.get_logger().warning(
+                    f'not recording {topic}: several types {advertised[topic]}', once=True
+                )
                 continue
             self.undiscovered.remove(topic)
             try:
-                self.subscribe(topic, advertised[topic][0], adapted_qos(publishers),
-                               OfferedQos.from_rclpy(publishers[0].qos_profile))
-            except (ImportError, AttributeError, LookupError) as error:   # message type not installed here
+                self.subscribe(
+                    topic,
+                    advertised[topic][0],
+                    adapted_qos(publishers),
+                    OfferedQos.from_rclpy(publishers[0].qos_profile),
+                )
+            except (
+                ImportError,
+                AttributeError,
+                LookupError,
+            ) as error:  # message type not installed here
                 self.get_logger().error(f'not recording {topic}: {error}')
         if not self.undiscovered:
             self.discovery_timer.cancel()
@@ -150,9 +214,9 @@ class RecorderNode(Node):
         if self.finished.done():
             return
         try:
-            # time.time_ns() reads CLOCK_REALTIME, rcl's RCL_SYSTEM_TIME: what rosbag2 logs without --use-sim-time.
-            # (Jazzy rclpy's EventsExecutor fails with SystemError on callbacks taking MessageInfo, so the rmw
-            # reception timestamp is not available here.)
+            # time.time_ns() reads CLOCK_REALTIME, rcl's RCL_SYSTEM_TIME: what rosbag2 logs without
+            # --use-sim-time. (Jazzy rclpy's EventsExecutor fails with SystemError on callbacks
+            # taking MessageInfo, so the rmw reception timestamp is not available here.)
             self.writer.write(topic, serialized, time.time_ns())
         except OSError as error:
             self.fail(f'cannot write bag {self.output}: {error}; recording stopped')
@@ -160,12 +224,18 @@ class RecorderNode(Node):
         self.counts[topic] += 1
 
     def fail(self, reason: str) -> None:
-        """Log ``reason`` as an error, stop recording and end the node with a non-zero exit status."""
+        """
+        Log ``reason`` as an error, stop recording and end
+        the node with a non-zero exit status.
+        """
         self.get_logger().error(reason)
         end(self.finished, EXIT_WRITE_ERROR)
 
     def close(self) -> None:
-        """Finalise the bag (MCAP summary and footer, then metadata.yaml) and stop recording; idempotent."""
+        """
+        Finalise the bag (MCAP summary and footer, then
+        metadata.yaml) and stop recording; idempotent.
+        """
         if self.closed:
             return
         self.closed = True
@@ -175,8 +245,10 @@ class RecorderNode(Node):
             self.fail(f'cannot finalise bag {self.output}: {error}')
             return
         end(self.finished)
-        self.get_logger().info(f'recorded {sum(self.counts.values())} messages to {self.output}: '
-                               + ', '.join(f'{topic} {count}' for topic, count in self.counts.items()))
+        self.get_logger().info(
+            f'recorded {sum(self.counts.values())} messages to {self.output}: '
+            + ', '.join(f'{topic} {count}' for topic, count in self.counts.items())
+        )
 
     def destroy_node(self):
         self.close()
@@ -184,22 +256,26 @@ class RecorderNode(Node):
 
 
 def main(args=None):
-    """``recorder`` executable: record until SIGINT or SIGTERM, then finalise the bag and exit 0.
+    """
+    ``recorder`` executable: record until SIGINT or SIGTERM, then finalise the bag and exit 0.
 
     Exit status 2 for a configuration error (unwritable ``output``), 1 after a write error.
     """
+
     def recorder(**node_options):
         node = RecorderNode(**node_options)
 
         def stop(signum, frame):
-            # Only end the run: run_node's spin loop returns within 0.1 s and destroys the node, which closes
-            # the bag.
+            # Only end the run: run_node's spin loop returns within 0.1 s and destroys the node,
+            # which closes the bag.
             end(node.finished)
-        # Replaces the handlers rclpy.init installed: they shut the context down and, for SIGINT, go on to
-        # Python's KeyboardInterrupt, which can strike in the middle of a bag write.
+
+        # Replaces the handlers rclpy.init installed: they shut the context down and, for SIGINT,
+        # go on to Python's KeyboardInterrupt, which can strike in the middle of a bag write.
         for signum in (signal.SIGINT, signal.SIGTERM):
             signal.signal(signum, stop)
         return node
+
     raise SystemExit(run_node(recorder, args))
 
 

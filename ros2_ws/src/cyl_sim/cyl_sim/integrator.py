@@ -1,26 +1,33 @@
-"""Fixed-step RK4 and the zero-order-hold plant stepper.
-
-Simulation time is counted in integer nanoseconds (tick * period_ns) so that every consumer, offline or through
-ROS stamps, derives the identical float time with ``seconds``.
 """
+Fixed-step RK4 and the zero-order-hold plant stepper.
+
+Simulation time is counted in integer nanoseconds (tick * period_ns) so that every consumer,
+offline or through ROS stamps, derives the identical float time with ``seconds``.
+"""
+
 from __future__ import annotations
 
 import math
 
 import numpy as np
 
-from .model import NUM_JOINTS, Manipulator
+from .model import Manipulator, NUM_JOINTS
 
 
 def seconds(time_ns: int) -> float:
-    """Integer nanoseconds to float seconds; the one conversion used everywhere (offline and on stamps)."""
+    """
+    Integer nanoseconds to float seconds; the one conversion
+    used everywhere (offline and on stamps).
+    """
     return time_ns / 1e9
 
 
 def rk4_step(derivative, t: float, state: list, h: float) -> list:
-    """One classical Runge-Kutta step of size h [s] for dx/dt = derivative(t, x).
+    """
+    One classical Runge-Kutta step of size h [s] for dx/dt = derivative(t, x).
 
-    ``state`` is a list of components (floats, or arrays for a batch); ``derivative`` returns the same.
+    ``state`` is a list of components (floats, or arrays for a batch); ``derivative`` returns the
+    same.
     """
     half = 0.5 * h
     k1 = derivative(t, state)
@@ -28,7 +35,9 @@ def rk4_step(derivative, t: float, state: list, h: float) -> list:
     k3 = derivative(t + half, [x + half * k for x, k in zip(state, k2)])
     k4 = derivative(t + h, [x + h * k for x, k in zip(state, k3)])
     sixth = h / 6.0
-    return [x + sixth * (a + 2.0 * b + 2.0 * c + d) for x, a, b, c, d in zip(state, k1, k2, k3, k4)]
+    return [
+        x + sixth * (a + 2.0 * b + 2.0 * c + d) for x, a, b, c, d in zip(state, k1, k2, k3, k4)
+    ]
 
 
 def _check_vector(values, name: str) -> np.ndarray:
@@ -41,11 +50,16 @@ def _check_vector(values, name: str) -> np.ndarray:
 
 
 class Plant:
-    """The manipulator advanced one control period at a time, torque held constant over it (zero-order hold)."""
+    """
+    The manipulator advanced one control period at a time,
+    torque held constant over it (zero-order hold).
+    """
 
     def __init__(self, manipulator: Manipulator, period_ns: int, q0, dq0, substeps: int = 1):
         if int(period_ns) != period_ns or period_ns <= 0:
-            raise ValueError(f'control period must be a positive whole number of nanoseconds, got {period_ns!r}')
+            raise ValueError(
+                f'control period must be a positive whole number of nanoseconds, got {period_ns!r}'
+            )
         if int(substeps) != substeps or substeps < 1:
             raise ValueError(f'substeps must be a positive integer, got {substeps!r}')
         self.manipulator = manipulator
@@ -79,8 +93,10 @@ class Plant:
             tau1, tau2, tau3 = map(float, tau.tolist() if isinstance(tau, np.ndarray) else tau)
         except (TypeError, ValueError):
             tau1 = tau2 = tau3 = None
-        if tau1 is None or not (math.isfinite(tau1) and math.isfinite(tau2) and math.isfinite(tau3)):
-            _check_vector(tau, 'tau')      # raises, naming the problem
+        if tau1 is None or not (
+            math.isfinite(tau1) and math.isfinite(tau2) and math.isfinite(tau3)
+        ):
+            _check_vector(tau, 'tau')  # raises, naming the problem
         acceleration = self.manipulator.joint_acceleration
 
         def derivative(t, x):
@@ -92,6 +108,8 @@ class Plant:
         for j in range(self.substeps):
             state = rk4_step(derivative, t0 + j * h, state, h)
         if not all(map(math.isfinite, state)):
-            raise FloatingPointError(f'plant state became non-finite at t = {seconds(self.time_ns):.6f} s')
+            raise FloatingPointError(
+                f'plant state became non-finite at t = {seconds(self.time_ns):.6f} s'
+            )
         self._state = state
         self.tick += 1

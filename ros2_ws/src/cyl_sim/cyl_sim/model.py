@@ -1,17 +1,22 @@
-"""Dynamics of the cylindrical manipulator with friction and disturbances (Eq. 1, 30-36).
-
-Joints: q1 base rotation [rad], q2 radial extension [m], q3 vertical stroke [m]. Torques/forces in N m or N.
-
-Every dynamics term is a named function returning numpy arrays (for analysis, controllers and tests).
-``joint_acceleration`` is the plant's hot path: it evaluates Eq. 1 component-wise, so it accepts Python floats
-(one robot) or numpy arrays (a batch of robots, one entry per instance) for every state component.
 """
+Dynamics of the cylindrical manipulator with friction and disturbances (Eq. 1, 30-36).
+
+Joints: q1 base rotation [rad], q2 radial extension [m], q3 vertical stroke [m]. Torques/forces in
+N m or N.
+
+Every dynamics term is a named function returning numpy arrays (for analysis, controllers and
+tests). ``joint_acceleration`` is the plant's hot path: it evaluates Eq. 1 component-wise, so it
+accepts Python floats (one robot) or numpy arrays (a batch of robots, one entry per instance) for
+every state component.
+"""
+
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field, replace
+import math
 
 import numpy as np
+
 
 NUM_JOINTS = 3
 
@@ -21,15 +26,17 @@ class ManipulatorParameters:
     """Inertial parameters of Eq. 31-33."""
 
     J13: float = 1.0  #: base rotation inertia [kg m^2]
-    m2: float = 1.0   #: radial link mass [kg]
-    m3: float = 1.0   #: vertical link mass [kg]
-    g: float = 9.81   #: gravitational acceleration [m/s^2]
+    m2: float = 1.0  #: radial link mass [kg]
+    m3: float = 1.0  #: vertical link mass [kg]
+    g: float = 9.81  #: gravitational acceleration [m/s^2]
 
     def __post_init__(self):
         for name in ('J13', 'm2', 'm3', 'g'):
             value = getattr(self, name)
             if not (math.isfinite(value) and value > 0.0):
-                raise ValueError(f'manipulator parameter {name} must be a positive finite number, got {value!r}')
+                raise ValueError(
+                    f'manipulator parameter {name} must be a positive finite number, got {value!r}'
+                )
 
     @property
     def radial_mass(self) -> float:
@@ -37,23 +44,28 @@ class ManipulatorParameters:
         return self.m2 + 4.0 * self.m3
 
     def scaled(self, factor: float) -> 'ManipulatorParameters':
-        """The same robot with J13, m2 and m3 multiplied by ``factor`` (mass parameter variation)."""
+        """
+        The same robot with J13, m2 and m3 multiplied by
+        ``factor`` (mass parameter variation).
+        """
         return replace(self, J13=self.J13 * factor, m2=self.m2 * factor, m3=self.m3 * factor)
 
     def linear_parameters(self) -> np.ndarray:
-        """theta = [J13, m2 + 4 m3, m3]: the dynamics are linear in these (see ``regressor``)."""
+        """Parameters theta = [J13, m2 + 4 m3, m3] the dynamics are linear in (``regressor``)."""
         return np.array([self.J13, self.radial_mass, self.m3])
 
 
 @dataclass(frozen=True)
 class LumpedParameters:
-    """The model in its identifiable form theta = [J13, m2 + 4 m3, m3] (what an estimator finds); every dynamics
-    function below accepts it in place of ``ManipulatorParameters``."""
+    """
+    The model in its identifiable form theta = [J13, m2 + 4 m3, m3] (what an estimator finds);
+    every dynamics function below accepts it in place of ``ManipulatorParameters``.
+    """
 
-    J13: float          #: [kg m^2]
+    J13: float  #: [kg m^2]
     radial_mass: float  #: m2 + 4 m3 [kg]
-    m3: float           #: [kg]
-    g: float            #: [m/s^2]
+    m3: float  #: [kg]
+    g: float  #: [m/s^2]
 
 
 def _three(values, name: str) -> tuple:
@@ -65,11 +77,22 @@ def _three(values, name: str) -> tuple:
 
 @dataclass(frozen=True)
 class Disturbances:
-    """Friction and external disturbance terms of Eq. 1 (Eq. 34-36); a zero coefficient switches a term off."""
+    """
+    Friction and external disturbance terms of Eq. 1 (Eq.
+    34-36); a zero coefficient switches a term off.
+    """
 
-    viscous: tuple = (0.0, 0.0, 0.0)   #: diagonal of F_d [N s/m or N m s/rad] (Eq. 34)
-    static: tuple = (0.0, 0.0, 0.0)    #: F_s magnitudes, applied as F_s * sign(dq) [N or N m] (Eq. 35)
-    external: tuple = (0.0, 0.0, 0.0)  #: T_d amplitudes: T_d(t) = [a1 sin t, a2, a3] [N m or N] (Eq. 36)
+    viscous: tuple = (0.0, 0.0, 0.0)  #: diagonal of F_d [N s/m or N m s/rad] (Eq. 34)
+    static: tuple = (
+        0.0,
+        0.0,
+        0.0,
+    )  #: F_s magnitudes, applied as F_s * sign(dq) [N or N m] (Eq. 35)
+    external: tuple = (
+        0.0,
+        0.0,
+        0.0,
+    )  #: T_d amplitudes: T_d(t) = [a1 sin t, a2, a3] [N m or N] (Eq. 36)
 
     def __post_init__(self):
         for name in ('viscous', 'static', 'external'):
@@ -92,11 +115,13 @@ def inertia_matrix(params: ManipulatorParameters, q) -> np.ndarray:
 def coriolis_matrix(params: ManipulatorParameters, q, dq) -> np.ndarray:
     """C(q, dq) of Eq. 32 (C dq are the Coriolis and centripetal forces)."""
     radial_q2 = params.radial_mass * q[1]
-    return np.array([
-        [radial_q2 * dq[1], radial_q2 * dq[0], 0.0],
-        [-radial_q2 * dq[0], 0.0, 0.0],
-        [0.0, 0.0, 0.0],
-    ])
+    return np.array(
+        [
+            [radial_q2 * dq[1], radial_q2 * dq[0], 0.0],
+            [-radial_q2 * dq[0], 0.0, 0.0],
+            [0.0, 0.0, 0.0],
+        ]
+    )
 
 
 def gravity_vector(params: ManipulatorParameters, q=None) -> np.ndarray:
@@ -105,22 +130,25 @@ def gravity_vector(params: ManipulatorParameters, q=None) -> np.ndarray:
 
 
 def rigid_body_torque(params: ManipulatorParameters, q, dq, velocity, acceleration) -> tuple:
-    """M(q) acceleration + C(q, dq) velocity + G(q), Eq. 31-33 written out per component (M is diagonal, C has
-    three non-zero entries) [N m, N, N].
+    """
+    M(q) acceleration + C(q, dq) velocity + G(q), Eq. 31-33 written out per component (M is
+    diagonal, C has three non-zero entries) [N m, N, N].
 
-    Each argument is three components: floats (one robot) or equal-shape arrays (a batch; a (3, B) array is three
-    (B,) rows). Returns the three components of the torque.
+    Each argument is three components: floats (one robot) or equal-shape arrays (a batch; a (3, B)
+    array is three (B,) rows). Returns the three components of the torque.
     """
     radial = params.radial_mass
     radial_q2 = radial * q[1]
-    return ((params.J13 + radial * q[1] * q[1]) * acceleration[0]
-            + radial_q2 * (dq[1] * velocity[0] + dq[0] * velocity[1]),
-            radial * acceleration[1] - radial_q2 * dq[0] * velocity[0],
-            params.m3 * (acceleration[2] - params.g))
+    return (
+        (params.J13 + radial * q[1] * q[1]) * acceleration[0]
+        + radial_q2 * (dq[1] * velocity[0] + dq[0] * velocity[1]),
+        radial * acceleration[1] - radial_q2 * dq[0] * velocity[0],
+        params.m3 * (acceleration[2] - params.g),
+    )
 
 
 def sign(x):
-    """sign(x) with sign(0) = 0, for a float or a numpy array."""
+    """The sign of x, 0 at 0, for a float or a numpy array."""
     if isinstance(x, np.ndarray):
         return np.sign(x)
     return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
@@ -145,41 +173,67 @@ def external_disturbance(disturbances: Disturbances, t: float) -> np.ndarray:
 def regressor(params: ManipulatorParameters, q, dq, velocity, acceleration) -> np.ndarray:
     """Y with M(q) a + C(q, dq) v + G(q) = Y theta for theta = [J13, m2 + 4 m3, m3] (3x3)."""
     q2 = q[1]
-    return np.array([
-        [acceleration[0], q2 ** 2 * acceleration[0] + q2 * (dq[1] * velocity[0] + dq[0] * velocity[1]), 0.0],
-        [0.0, acceleration[1] - q2 * dq[0] * velocity[0], 0.0],
-        [0.0, 0.0, acceleration[2] - params.g],
-    ])
+    return np.array(
+        [
+            [
+                acceleration[0],
+                q2**2 * acceleration[0] + q2 * (dq[1] * velocity[0] + dq[0] * velocity[1]),
+                0.0,
+            ],
+            [0.0, acceleration[1] - q2 * dq[0] * velocity[0], 0.0],
+            [0.0, 0.0, acceleration[2] - params.g],
+        ]
+    )
 
 
 @dataclass(frozen=True)
 class Manipulator:
-    """The true plant: inertial parameters plus disturbances; evaluates Eq. 1 for the joint accelerations."""
+    """
+    The true plant: inertial parameters plus disturbances;
+    evaluates Eq. 1 for the joint accelerations.
+    """
 
     params: ManipulatorParameters = field(default_factory=ManipulatorParameters)
     disturbances: Disturbances = field(default_factory=Disturbances)
 
     def __post_init__(self):
-        p, d = self.params, self.disturbances       # the constants of joint_acceleration, looked up once
-        object.__setattr__(self, '_constants', (p.J13, p.radial_mass, p.m3, p.m3 * p.g, *d.viscous, *d.static,
-                                                *d.external))
+        p, d = (
+            self.params,
+            self.disturbances,
+        )  # the constants of joint_acceleration, looked up once
+        object.__setattr__(
+            self,
+            '_constants',
+            (p.J13, p.radial_mass, p.m3, p.m3 * p.g, *d.viscous, *d.static, *d.external),
+        )
 
     def joint_acceleration(self, t, q1, q2, q3, dq1, dq2, dq3, tau1, tau2, tau3):
-        """ddq from Eq. 1 solved for the acceleration; M is diagonal, so component-wise.
+        """
+        The acceleration ddq of Eq. 1 solved for it; M is diagonal, so component-wise.
 
-        Arguments are floats (one robot) or equal-shape arrays (a batch); t in s is shared. Returns (ddq1, ddq2, ddq3).
+        Arguments are floats (one robot) or equal-shape arrays (a batch); t in s is shared. Returns
+        (ddq1, ddq2, ddq3).
         """
         J13, radial, m3, weight, fv1, fv2, fv3, fs1, fs2, fs3, a1, a2, a3 = self._constants
         # Eq. 1: M ddq = tau - C dq - G - F_d dq - F_s sign(dq) - T_d
-        coriolis1 = radial * q2 * (dq2 * dq1 + dq1 * dq2)        # row 1 of C(q, dq) dq, Eq. 32
-        coriolis2 = -radial * q2 * dq1 * dq1                     # row 2 of C(q, dq) dq
-        ddq1 = (tau1 - coriolis1 - fv1 * dq1 - fs1 * sign(dq1) - a1 * math.sin(t)) / (J13 + radial * q2 * q2)
+        coriolis1 = radial * q2 * (dq2 * dq1 + dq1 * dq2)  # row 1 of C(q, dq) dq, Eq. 32
+        coriolis2 = -radial * q2 * dq1 * dq1  # row 2 of C(q, dq) dq
+        ddq1 = (tau1 - coriolis1 - fv1 * dq1 - fs1 * sign(dq1) - a1 * math.sin(t)) / (
+            J13 + radial * q2 * q2
+        )
         ddq2 = (tau2 - coriolis2 - fv2 * dq2 - fs2 * sign(dq2) - a2) / radial
-        ddq3 = (tau3 + weight - fv3 * dq3 - fs3 * sign(dq3) - a3) / m3   # G3 = -m3 g (weight m3 g), Eq. 33
+        ddq3 = (
+            tau3 + weight - fv3 * dq3 - fs3 * sign(dq3) - a3
+        ) / m3  # G3 = -m3 g (weight m3 g), Eq. 33
         return ddq1, ddq2, ddq3
 
     def inverse_dynamics(self, t: float, q, dq, ddq) -> np.ndarray:
-        """tau of Eq. 1 for a given motion (used to check ``joint_acceleration``)."""
-        return (inertia_matrix(self.params, q) @ ddq + coriolis_matrix(self.params, q, dq) @ dq
-                + gravity_vector(self.params, q) + viscous_friction(self.disturbances, dq)
-                + static_friction(self.disturbances, dq) + external_disturbance(self.disturbances, t))
+        """The torque tau of Eq. 1 for a given motion (used to check ``joint_acceleration``)."""
+        return (
+            inertia_matrix(self.params, q) @ ddq
+            + coriolis_matrix(self.params, q, dq) @ dq
+            + gravity_vector(self.params, q)
+            + viscous_friction(self.disturbances, dq)
+            + static_friction(self.disturbances, dq)
+            + external_disturbance(self.disturbances, t)
+        )

@@ -1,30 +1,40 @@
-"""``plant``: integrates the uncertain manipulator (Eq. 1, 30-36) and publishes /clock and /joint_states.
-
-Each /joint_states message is the state at its stamp t_k (simulation time); its effort is the torque applied over
-the period that ended there. A /joint_commands message answers the state with the same stamp.
-
-Parameter ``mode`` chooses the stepping policy (``cyl_sim.stepping``): ``lockstep`` advances one period when the
-command stamped t_k arrives (re-publishing the state every ``resend_period`` s until answered, failing after
-``lockstep_timeout`` s); ``free_running`` steps on a wall timer at ``real_time_factor``, holds the last command and
-applies ``safe_action`` (``zero`` or nominal ``gravity``) once commands are older than ``command_timeout``.
-
-The plant is the safety boundary (``cyl_sim.safety``): invalid, stale, future and duplicate commands are refused
-and counted, torques are clamped to ``torque_limit``, and leaving the workspace box or a non-finite state ends the
-run with an error after publishing the last state. Status and counters go to /diagnostics once a second.
 """
+``plant``: integrates the uncertain manipulator (Eq. 1, 30-36) and publishes /clock and
+/joint_states.
+
+Each /joint_states message is the state at its stamp t_k (simulation time); its effort is the
+torque applied over the period that ended there. A /joint_commands message answers the state with
+the same stamp.
+
+Parameter ``mode`` chooses the stepping policy (``cyl_sim.stepping``): ``lockstep`` advances one
+period when the command stamped t_k arrives (re-publishing the state every ``resend_period`` s
+until answered, failing after ``lockstep_timeout`` s); ``free_running`` steps on a wall timer at
+``real_time_factor``, holds the last command and applies ``safe_action`` (``zero`` or nominal
+``gravity``) once commands are older than ``command_timeout``.
+
+The plant is the safety boundary (``cyl_sim.safety``): invalid, stale, future and duplicate
+commands are refused and counted, torques are clamped to ``torque_limit``, and leaving the
+workspace box or a non-finite state ends the run with an error after publishing the last state.
+Status and counters go to /diagnostics once a second.
+"""
+
 from __future__ import annotations
 
 import time
 
+from cyl_msgs_util import qos
+from cyl_msgs_util.conversions import clock_msg, joint_state_msg, stamp_to_ns
+from cyl_msgs_util.node_support import (
+    ConfigurationError,
+    declare_settings,
+    Diagnostics,
+    guarded,
+    run_node,
+)
 from rclpy.node import Node
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
-
-from cyl_msgs_util import qos
-from cyl_msgs_util.conversions import clock_msg, joint_state_msg, stamp_to_ns
-from cyl_msgs_util.node_support import (ConfigurationError, Diagnostics, declare_settings, guarded,
-                                        run_node)
 
 from .safety import PLANT_PARAMETERS, SafetyLimits
 from .scenario_parameters import declare_scenario
@@ -38,28 +48,40 @@ class PlantNode(Node):
         super().__init__('plant', **node_options)
         self.scenario = declare_scenario(self)
         period = self.scenario.period
-        self.settings = settings = declare_settings(self, PLANT_PARAMETERS,
-                                                    command_timeout=2.0 * period)
+        self.settings = settings = declare_settings(
+            self, PLANT_PARAMETERS, command_timeout=2.0 * period
+        )
         try:
-            limits = SafetyLimits(settings.torque_limit, settings.radial_range,
-                                  settings.vertical_range)
+            limits = SafetyLimits(
+                settings.torque_limit, settings.radial_range, settings.vertical_range
+            )
         except ValueError as error:
             raise ConfigurationError(str(error)) from None
-        self.stepper = PlantStepper(self.scenario, limits, settings.mode, settings.command_timeout,
-                                    settings.safe_action, settings.lockstep_timeout,
-                                    settings.resend_period)
+        self.stepper = PlantStepper(
+            self.scenario,
+            limits,
+            settings.mode,
+            settings.command_timeout,
+            settings.safe_action,
+            settings.lockstep_timeout,
+            settings.resend_period,
+        )
         self.started = False
-        self.finished = Future()         #: completes when the run ends (result: the exit status)
+        self.finished = Future()  #: completes when the run ends (result: the exit status)
         self.state_publisher = self.create_publisher(JointState, qos.JOINT_STATES, qos.CONTROL_QOS)
         self.clock_publisher = self.create_publisher(Clock, qos.CLOCK, qos.CLOCK_QOS)
         self.diagnostics = Diagnostics(self)
-        self.create_subscription(JointState, qos.JOINT_COMMANDS, guarded(self, self.on_command), qos.CONTROL_QOS)
+        self.create_subscription(
+            JointState, qos.JOINT_COMMANDS, guarded(self, self.on_command), qos.CONTROL_QOS
+        )
         lockstep = settings.mode == 'lockstep'
         timer_period = settings.resend_period if lockstep else period / settings.real_time_factor
         self.timer = self.create_timer(timer_period, guarded(self, self.on_timer))
         self.create_timer(1.0, guarded(self, self.report_status))
-        self.get_logger().info(f'{settings.mode} plant, scenario {self.scenario.name}: '
-                               f'{self.scenario.num_ticks} ticks of {period * 1e3:g} ms')
+        self.get_logger().info(
+            f'{settings.mode} plant, scenario {self.scenario.name}: {self.scenario.num_ticks} '
+            f'ticks of {period * 1e3:g} ms'
+        )
 
     @property
     def plant(self):
@@ -84,24 +106,30 @@ class PlantNode(Node):
                 return
             listening = self.state_publisher.get_subscription_count()
             if listening < self.settings.wait_for_subscribers:
-                self.get_logger().info(f'waiting for {self.settings.wait_for_subscribers} '
-                                       f'subscribers on {qos.JOINT_STATES} ({listening} so far)',
-                                       throttle_duration_sec=5.0)
+                self.get_logger().info(
+                    f'waiting for {self.settings.wait_for_subscribers} subscribers on '
+                    f'{qos.JOINT_STATES} ({listening} so far)',
+                    throttle_duration_sec=5.0,
+                )
                 return
             self.started = True
             self.stepper.start(time.monotonic())
         stamp = self.plant.time_ns
         self.clock_publisher.publish(clock_msg(stamp))
-        self.state_publisher.publish(joint_state_msg(stamp, self.plant.q, self.plant.dq,
-                                                     self.stepper.applied_torque))
+        self.state_publisher.publish(
+            joint_state_msg(stamp, self.plant.q, self.plant.dq, self.stepper.applied_torque)
+        )
 
     def on_command(self, msg: JointState) -> None:
         watchdog = self.stepper.watchdog_active
-        publish, refusal = self.stepper.offer(time.monotonic(), stamp_to_ns(msg.header.stamp), msg.name,
-                                              msg.effort)
+        publish, refusal = self.stepper.offer(
+            time.monotonic(), stamp_to_ns(msg.header.stamp), msg.name, msg.effort
+        )
         if refusal is not None:
-            self.get_logger().warning(f'command refused ({refusal}); refused so far: '
-                                      f'{dict(self.stepper.gate.refused)}', throttle_duration_sec=1.0)
+            self.get_logger().warning(
+                f'command refused ({refusal}); refused so far: {dict(self.stepper.gate.refused)}',
+                throttle_duration_sec=1.0,
+            )
         self.react(publish, watchdog)
 
     def on_timer(self) -> None:
@@ -113,7 +141,10 @@ class PlantNode(Node):
         self.react(self.stepper.on_timer(time.monotonic()), watchdog)
 
     def react(self, publish: bool, watchdog_before: bool) -> None:
-        """Publish the state, report a watchdog change and end the run, as the stepper's last call asks."""
+        """
+        Publish the state, report a watchdog change and end the
+        run, as the stepper's last call asks.
+        """
         if publish:
             self.publish_state()
         if self.stepper.watchdog_active != watchdog_before:
@@ -124,23 +155,37 @@ class PlantNode(Node):
     def report_watchdog(self) -> None:
         if self.stepper.watchdog_active:
             action = self.settings.safe_action
-            self.get_logger().warning(f'no valid command for {self.settings.command_timeout:g} s: '
-                                      f'applying {action}')
-            self.diagnostics.report(Diagnostics.WARN,
-                                    f'watchdog: no valid command, {action} torque',
-                                    time_ns=self.stepper.watchdog_since_ns,
-                                    last_command_ns=self.stepper.gate.last_admitted_stamp)
+            self.get_logger().warning(
+                f'no valid command for {self.settings.command_timeout:g} s: applying {action}'
+            )
+            self.diagnostics.report(
+                Diagnostics.WARN,
+                f'watchdog: no valid command, {action} torque',
+                time_ns=self.stepper.watchdog_since_ns,
+                last_command_ns=self.stepper.gate.last_admitted_stamp,
+            )
         else:
             self.get_logger().info('valid commands again: watchdog released')
-            self.diagnostics.report(Diagnostics.OK, 'commands resumed', time=self.plant.time_ns / 1e9)
+            self.diagnostics.report(
+                Diagnostics.OK, 'commands resumed', time=self.plant.time_ns / 1e9
+            )
 
     def report_status(self) -> None:
         gate = self.stepper.gate
-        level, message = ((Diagnostics.ERROR, self.failure) if self.failure else
-                          (Diagnostics.WARN, 'watchdog active') if self.stepper.watchdog_active
-                          else (Diagnostics.OK, 'ok'))
-        self.diagnostics.report(level, message, time=self.plant.time_ns / 1e9, saturated=gate.saturated,
-                                **{f'refused_{reason}': count for reason, count in gate.refused.items()})
+        level, message = (
+            (Diagnostics.ERROR, self.failure)
+            if self.failure
+            else (Diagnostics.WARN, 'watchdog active')
+            if self.stepper.watchdog_active
+            else (Diagnostics.OK, 'ok')
+        )
+        self.diagnostics.report(
+            level,
+            message,
+            time=self.plant.time_ns / 1e9,
+            saturated=gate.saturated,
+            **{f'refused_{reason}': count for reason, count in gate.refused.items()},
+        )
 
     def finish(self) -> None:
         """End the run: the ``finished`` future's result is the exit status (1 after a failure)."""

@@ -1,46 +1,60 @@
-"""The plant's safety boundary, ROS-free: command admission, torque limits, state bounds.
-
-A command is admitted only if it answers the state the plant is waiting on (or, with a ``max_age``, a state at most
-that much older and newer than the last admitted command), names joint1..3 (in any order), has three finite
-efforts and was not admitted before; everything else is refused and counted by reason. Admitted
-torques are clamped to the per-joint limits (counted as saturations). The state must stay inside the workspace box
-(radial q2 in [r_min, r_max], vertical q3 in [z_min, z_max]) and finite.
 """
+The plant's safety boundary, ROS-free: command admission, torque limits, state bounds.
+
+A command is admitted only if it answers the state the plant is waiting on (or, with a ``max_age``,
+a state at most that much older and newer than the last admitted command), names joint1..3 (in any
+order), has three finite efforts and was not admitted before; everything else is refused and
+counted by reason. Admitted torques are clamped to the per-joint limits (counted as saturations).
+The state must stay inside the workspace box (radial q2 in [r_min, r_max], vertical q3 in [z_min,
+z_max]) and finite.
+"""
+
 from __future__ import annotations
 
-import math
 from collections import Counter
 from dataclasses import dataclass
-
-import numpy as np
+import math
 
 from cyl_msgs_util.interface import JOINT_NAMES, joint_order
 from cyl_msgs_util.parameters import package_schema
+import numpy as np
+
 
 REFUSAL_REASONS = ('non_finite', 'wrong_length', 'unknown_joints', 'stale', 'future', 'duplicate')
-PLANT_PARAMETERS = package_schema('cyl_sim', 'plant')    #: the plant's schema: limits' defaults
+PLANT_PARAMETERS = package_schema('cyl_sim', 'plant')  #: the plant's schema: limits' defaults
 
 
 @dataclass(frozen=True)
 class SafetyLimits:
-    """Torque limits and the workspace box; the defaults, the plant's parameter defaults, are
-    generous: tighten them for a real robot."""
+    """
+    Torque limits and the workspace box; the defaults, the plant's parameter defaults, are
+    generous: tighten them for a real robot.
+    """
 
-    torque_limit: tuple = PLANT_PARAMETERS['torque_limit'].default   #: |tau_i| bound [N m, N, N]
-    radial_range: tuple = PLANT_PARAMETERS['radial_range'].default   #: [r_min, r_max] of q2 [m]
-    vertical_range: tuple = PLANT_PARAMETERS['vertical_range'].default   #: [z_min, z_max] of q3
+    torque_limit: tuple = PLANT_PARAMETERS['torque_limit'].default  #: |tau_i| bound [N m, N, N]
+    radial_range: tuple = PLANT_PARAMETERS['radial_range'].default  #: [r_min, r_max] of q2 [m]
+    vertical_range: tuple = PLANT_PARAMETERS['vertical_range'].default  #: [z_min, z_max] of q3
 
     def __post_init__(self):
-        if len(self.torque_limit) != 3 or not all(v > 0 and math.isfinite(v) for v in self.torque_limit):
-            raise ValueError(f'torque_limit must be 3 positive finite numbers, got {self.torque_limit!r}')
+        if len(self.torque_limit) != 3 or not all(
+            v > 0 and math.isfinite(v) for v in self.torque_limit
+        ):
+            raise ValueError(
+                f'torque_limit must be 3 positive finite numbers, got {self.torque_limit!r}'
+            )
         for name in ('radial_range', 'vertical_range'):
             low, high = getattr(self, name)
             if not low < high:
-                raise ValueError(f'{name} must be [low, high] with low < high, got {getattr(self, name)!r}')
+                raise ValueError(
+                    f'{name} must be [low, high] with low < high, got {getattr(self, name)!r}'
+                )
 
 
 class StateOutOfBounds(RuntimeError):
-    """The plant left its workspace or its state became non-finite; the message says which and where."""
+    """
+    The plant left its workspace or its state became
+    non-finite; the message says which and where.
+    """
 
 
 class CommandGate:
@@ -54,8 +68,10 @@ class CommandGate:
         self.last_admitted_stamp = None
 
     def admit(self, expected_stamp: int, stamp: int, names, effort, max_age: int = 0):
-        """(clamped torque, None) if the command is admissible for the state at ``expected_stamp`` [ns], accepting
-        stamps down to ``max_age`` ns older; else (None, reason)."""
+        """
+        (clamped torque, None) if the command is admissible for the state at ``expected_stamp``
+        [ns], accepting stamps down to ``max_age`` ns older; else (None, reason).
+        """
         reason = self._refusal(expected_stamp, stamp, list(names), effort, max_age)
         if reason is not None:
             self.refused[reason] += 1
@@ -65,7 +81,9 @@ class CommandGate:
 
     def clamp(self, torque: np.ndarray) -> np.ndarray:
         """``torque`` limited to the per-joint bounds; a clamped command counts as a saturation."""
-        if all(abs(value) <= limit for value, limit in zip(torque.tolist(), self.limits.torque_limit)):
+        if all(
+            abs(value) <= limit for value, limit in zip(torque.tolist(), self.limits.torque_limit)
+        ):
             return torque
         self.saturated += 1
         return np.clip(torque, -self._limit, self._limit)
@@ -79,8 +97,9 @@ class CommandGate:
             return 'non_finite'
         if stamp == self.last_admitted_stamp:
             return 'duplicate'
-        if stamp < expected_stamp - max_age or (self.last_admitted_stamp is not None
-                                                 and stamp < self.last_admitted_stamp):
+        if stamp < expected_stamp - max_age or (
+            self.last_admitted_stamp is not None and stamp < self.last_admitted_stamp
+        ):
             return 'stale'
         if stamp > expected_stamp:
             return 'future'
@@ -89,8 +108,14 @@ class CommandGate:
     def check_state(self, time_s: float, q, dq) -> None:
         """Raise StateOutOfBounds when the state is non-finite or outside the workspace box."""
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
-            raise StateOutOfBounds(f'non-finite plant state at t = {time_s:.6f} s: q = {list(q)}, dq = {list(dq)}')
-        for index, (label, (low, high)) in ((1, ('radial q2', self.limits.radial_range)),
-                                            (2, ('vertical q3', self.limits.vertical_range))):
+            raise StateOutOfBounds(
+                f'non-finite plant state at t = {time_s:.6f} s: q = {list(q)}, dq = {list(dq)}'
+            )
+        for index, (label, (low, high)) in (
+            (1, ('radial q2', self.limits.radial_range)),
+            (2, ('vertical q3', self.limits.vertical_range)),
+        ):
             if not low <= q[index] <= high:
-                raise StateOutOfBounds(f'{label} = {q[index]:.6g} m left [{low:g}, {high:g}] m at t = {time_s:.6f} s')
+                raise StateOutOfBounds(
+                    f'{label} = {q[index]:.6g} m left [{low:g}, {high:g}] m at t = {time_s:.6f} s'
+                )

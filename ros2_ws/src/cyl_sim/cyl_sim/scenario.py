@@ -1,4 +1,5 @@
-"""Scenarios: the paper's simulation set-up, kept in YAML, validated key by key.
+"""
+Scenarios: the paper's simulation set-up, kept in YAML, validated key by key.
 
 ``load_scenario('paper')``, ``load_scenario('nominal')`` or ``load_scenario('my.yaml')``; a file is
 merged over ``paper.yaml`` (its ``trajectory`` is merged key by key when of the same type, else
@@ -6,20 +7,21 @@ replaces the paper's). Each key's type and range are those of the scenario's par
 (``parameters/scenario.yaml``). Every problem raises ``ScenarioError`` with one line naming the key
 and what is allowed.
 """
+
 from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
 from pathlib import Path
 
+from cyl_msgs_util.parameters import package_schema, ParameterError
 import numpy as np
 import yaml
-
-from cyl_msgs_util.parameters import ParameterError, package_schema
 
 from . import trajectories
 from .integrator import Plant
 from .model import Disturbances, Manipulator, ManipulatorParameters
+
 
 SCENARIO_DIR = Path(__file__).parent / 'scenarios'
 BUILTIN_SCENARIOS = ('paper', 'nominal')
@@ -47,13 +49,17 @@ def _read_yaml(path: Path) -> dict:
     if data is None:
         return {}
     if not isinstance(data, dict):
-        raise ScenarioError(f'scenario file {path} must hold a mapping of keys, got {type(data).__name__}')
+        raise ScenarioError(
+            f'scenario file {path} must hold a mapping of keys, got {type(data).__name__}'
+        )
     return data
 
 
 def checked_value(path: str, value):
-    """``value`` of the scenario key ``path`` checked against the schema (ScenarioError naming
-    the key)."""
+    """
+    ``value`` of the scenario key ``path`` checked against the schema (ScenarioError naming
+    the key).
+    """
     try:
         return SCENARIO_PARAMETERS[path].check(value, f"scenario key '{path}'")
     except ParameterError as error:
@@ -61,19 +67,28 @@ def checked_value(path: str, value):
 
 
 def _merge_checked(base: dict, override: dict, prefix: str = '') -> dict:
-    """``override`` merged into a copy of ``base``; keys must exist in ``base``, values fit the
-    schema."""
+    """
+    ``override`` merged into a copy of ``base``; keys must exist in ``base``, values fit the
+    schema.
+    """
     merged = copy.deepcopy(base)
     for key, value in override.items():
         path = f'{prefix}{key}'
         if key not in base:
-            raise ScenarioError(f"unknown scenario key '{path}'; allowed: {', '.join(sorted(base))}")
+            raise ScenarioError(
+                f"unknown scenario key '{path}'; allowed: {', '.join(sorted(base))}"
+            )
         if path == 'trajectory':
-            same_type = isinstance(value, dict) and value.get('type', base[key].get('type')) == base[key].get('type')
+            same_type = isinstance(value, dict) and value.get(
+                'type', base[key].get('type')
+            ) == base[key].get('type')
             merged[key] = base[key] | value if same_type else value
         elif isinstance(base[key], dict):
             if not isinstance(value, dict):
-                raise ScenarioError(f"scenario key '{path}' must be a mapping with keys: {', '.join(sorted(base[key]))}")
+                raise ScenarioError(
+                    f"scenario key '{path}' must be a mapping with keys: "
+                    f"{', '.join(sorted(base[key]))}"
+                )
             merged[key] = _merge_checked(base[key], value, path + '.')
         else:
             checked_value(path, value)
@@ -82,8 +97,10 @@ def _merge_checked(base: dict, override: dict, prefix: str = '') -> dict:
 
 
 def resolve_config(source: str | Path | dict) -> dict:
-    """The full, validated scenario mapping for a built-in name, a YAML path or a mapping (each
-    merged over paper)."""
+    """
+    The full, validated scenario mapping for a built-in name, a YAML path or a mapping (each
+    merged over paper).
+    """
     paper = _read_yaml(SCENARIO_DIR / 'paper.yaml')
     if isinstance(source, dict):
         override = source
@@ -92,7 +109,10 @@ def resolve_config(source: str | Path | dict) -> dict:
     else:
         path = Path(source)
         if path.suffix not in ('.yaml', '.yml'):
-            raise ScenarioError(f"scenario must be one of {', '.join(BUILTIN_SCENARIOS)} or a .yaml file, got {source!r}")
+            raise ScenarioError(
+                f'scenario must be one of {", ".join(BUILTIN_SCENARIOS)} or a .yaml file, got '
+                f'{source!r}'
+            )
         override = _read_yaml(path)
         override.setdefault('name', path.stem)
     return merge_config(paper, override)
@@ -111,10 +131,12 @@ def _check_trajectory(config) -> None:
     kind = checked_value('trajectory.type', config.get('type'))
     unknown = set(config) - TRAJECTORY_KEYS[kind]
     if unknown:
-        raise ScenarioError(f"unknown scenario key 'trajectory.{sorted(unknown)[0]}' for type "
-                            f"{kind}; allowed: {', '.join(sorted(TRAJECTORY_KEYS[kind]))}")
+        raise ScenarioError(
+            f"unknown scenario key 'trajectory.{sorted(unknown)[0]}' for type {kind}; allowed: "
+            f'{", ".join(sorted(TRAJECTORY_KEYS[kind]))}'
+        )
     for key, value in config.items():
-        if key != 'terms':          # a list of mappings, checked by trajectories.from_config
+        if key != 'terms':  # a list of mappings, checked by trajectories.from_config
             checked_value(f'trajectory.{key}', value)
 
 
@@ -122,12 +144,12 @@ def _check_trajectory(config) -> None:
 class DesignUncertainty:
     """The uncertainty bounds (Eq. 7) a robust controller is designed for."""
 
-    mass_scale: float         #: relative error bound on J13, m2, m3
-    viscous: float            #: bound on each F_d entry
-    static: float             #: bound on each F_s entry
-    external: tuple           #: bound on |T_d| per joint
-    radial_max: float         #: largest q2 [m]
-    speed_max: float          #: bound on every joint speed
+    mass_scale: float  #: relative error bound on J13, m2, m3
+    viscous: float  #: bound on each F_d entry
+    static: float  #: bound on each F_s entry
+    external: tuple  #: bound on |T_d| per joint
+    radial_max: float  #: largest q2 [m]
+    speed_max: float  #: bound on every joint speed
 
 
 @dataclass(frozen=True)
@@ -135,16 +157,16 @@ class Scenario:
     """Everything one closed-loop run needs besides the controller."""
 
     name: str
-    duration: float               #: [s]
-    period_ns: int                #: control period [ns]
+    duration: float  #: [s]
+    period_ns: int  #: control period [ns]
     substeps: int
     q0: np.ndarray
     dq0: np.ndarray
     nominal: ManipulatorParameters  #: what the controllers know
-    plant: Manipulator              #: the true robot
-    trajectory: object              #: has sample(t) -> (q_d, dq_d, ddq_d)
+    plant: Manipulator  #: the true robot
+    trajectory: object  #: has sample(t) -> (q_d, dq_d, ddq_d)
     design_uncertainty: DesignUncertainty
-    config: dict                    #: the resolved YAML mapping
+    config: dict  #: the resolved YAML mapping
 
     @property
     def num_ticks(self) -> int:
@@ -164,7 +186,9 @@ class Scenario:
     def uncertain(self) -> bool:
         """True when the plant differs from the nominal model (masses, friction or disturbance)."""
         d = self.plant.disturbances
-        return self.plant.params != self.nominal or any(any(v) for v in (d.viscous, d.static, d.external))
+        return self.plant.params != self.nominal or any(
+            any(v) for v in (d.viscous, d.static, d.external)
+        )
 
 
 def _term(config: dict, name: str, field: str) -> tuple:
@@ -177,26 +201,44 @@ def build_scenario(config: dict) -> Scenario:
     duration, period = float(config['duration']), float(config['control_period'])
     period_ns = round(period * 1e9)
     if abs(period_ns - period * 1e9) > 1e-6 or period_ns < 1:
-        raise ScenarioError(f"scenario key 'control_period' must be a whole number of nanoseconds, got {period!r}")
+        raise ScenarioError(
+            f"scenario key 'control_period' must be a whole number of nanoseconds, got {period!r}"
+        )
     if abs(round(duration * 1e9 / period_ns) * period_ns - duration * 1e9) > 1.0:
-        raise ScenarioError(f"scenario key 'duration' must be a whole number of control periods, got {duration!r}")
+        raise ScenarioError(
+            f"scenario key 'duration' must be a whole number of control periods, got {duration!r}"
+        )
     substeps, scale = config['substeps'], float(config['true_mass_scale'])
     try:
         nominal = ManipulatorParameters(**config['nominal'])
-        disturbances = Disturbances(viscous=_term(config, 'viscous', 'coefficients'),
-                                    static=_term(config, 'static', 'coefficients'),
-                                    external=_term(config, 'external', 'amplitude'))
+        disturbances = Disturbances(
+            viscous=_term(config, 'viscous', 'coefficients'),
+            static=_term(config, 'static', 'coefficients'),
+            external=_term(config, 'external', 'amplitude'),
+        )
         trajectory = trajectories.from_config(config['trajectory'])
     except (TypeError, KeyError, ValueError) as error:
         raise ScenarioError(f'invalid scenario: {error}') from None
     bounds = dict(config['design_uncertainty'])
     bounds['external'] = tuple(bounds['external'])
-    return Scenario(name=str(config['name']), duration=duration, period_ns=period_ns, substeps=substeps,
-                    q0=np.array(config['initial']['q'], dtype=float), dq0=np.array(config['initial']['dq'], dtype=float),
-                    nominal=nominal, plant=Manipulator(nominal.scaled(scale), disturbances), trajectory=trajectory,
-                    design_uncertainty=DesignUncertainty(**bounds), config=config)
+    return Scenario(
+        name=str(config['name']),
+        duration=duration,
+        period_ns=period_ns,
+        substeps=substeps,
+        q0=np.array(config['initial']['q'], dtype=float),
+        dq0=np.array(config['initial']['dq'], dtype=float),
+        nominal=nominal,
+        plant=Manipulator(nominal.scaled(scale), disturbances),
+        trajectory=trajectory,
+        design_uncertainty=DesignUncertainty(**bounds),
+        config=config,
+    )
 
 
 def load_scenario(source: str | Path | dict = 'paper') -> Scenario:
-    """Resolve and build a scenario: 'paper', 'nominal', a YAML path, or a mapping merged over 'paper'."""
+    """
+    Resolve and build a scenario: 'paper', 'nominal', a YAML
+    path, or a mapping merged over 'paper'.
+    """
     return build_scenario(resolve_config(source))

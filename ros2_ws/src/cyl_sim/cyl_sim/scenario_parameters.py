@@ -1,4 +1,5 @@
-"""The scenario as ROS parameters, for every node shell of the workbench.
+"""
+The scenario as ROS parameters, for every node shell of the workbench.
 
 The scenario is the ``scenario`` parameter (paper, nominal or a YAML file: the base) with every
 scenario key (``duration``, ``nominal.m3``, ...) also declared, read-only, from the scenario's
@@ -7,28 +8,42 @@ and a runner hands a node a whole scenario as parameter overrides (``scenario_pa
 trajectory keys declared are those of the ``trajectory.type`` in effect; a sum_of_sines scenario's
 ``terms`` are one array of ``TERM_FIELDS`` numbers per term.
 """
+
 from __future__ import annotations
 
 from cyl_msgs_util.node_support import ConfigurationError, declare_parameters
 
-from .scenario import (SCENARIO_PARAMETERS, TRAJECTORY_KEYS, ScenarioError, build_scenario,
-                       checked_value, merge_config, resolve_config)
+from .scenario import (
+    build_scenario,
+    checked_value,
+    merge_config,
+    resolve_config,
+    SCENARIO_PARAMETERS,
+    ScenarioError,
+    TRAJECTORY_KEYS,
+)
 
-SOURCE = 'scenario'        #: the one parameter of the schema that is not a scenario key
-TERM_FIELDS = 5            #: numbers per sum_of_sines term: amplitude (3), frequency, phase
+
+SOURCE = 'scenario'  #: the one parameter of the schema that is not a scenario key
+TERM_FIELDS = 5  #: numbers per sum_of_sines term: amplitude (3), frequency, phase
 
 
 def scenario_parameters(config: dict, prefix: str = '') -> dict:
-    """The scenario keys of a resolved ``config`` as parameter values by dotted name (of the
-    schema's types: arrays as float lists, sum_of_sines terms as one flat array)."""
+    """
+    The scenario keys of a resolved ``config`` as parameter values by dotted name (of the
+    schema's types: arrays as float lists, sum_of_sines terms as one flat array).
+    """
     flat = {}
     for key, value in config.items():
         path = prefix + key
         if isinstance(value, dict):
             flat |= scenario_parameters(value, path + '.')
         elif path == 'trajectory.terms':
-            flat[path] = [float(x) for term in value
-                          for x in (*term['amplitude'], term['frequency'], term.get('phase', 0.0))]
+            flat[path] = [
+                float(x)
+                for term in value
+                for x in (*term['amplitude'], term['frequency'], term.get('phase', 0.0))
+            ]
         else:
             checked = checked_value(path, value)
             flat[path] = list(checked) if isinstance(checked, tuple) else checked
@@ -43,8 +58,10 @@ def scenario_mapping(values: dict) -> dict:
             continue
         if path == 'trajectory.terms':
             rows = [value[i:i + TERM_FIELDS] for i in range(0, len(value), TERM_FIELDS)]
-            value = [{'amplitude': list(amplitude), 'frequency': frequency, 'phase': phase}
-                     for *amplitude, frequency, phase in rows]
+            value = [
+                {'amplitude': list(amplitude), 'frequency': frequency, 'phase': phase}
+                for *amplitude, frequency, phase in rows
+            ]
         *parents, leaf = path.split('.')
         node = nested
         for parent in parents:
@@ -54,19 +71,29 @@ def scenario_mapping(values: dict) -> dict:
 
 
 def declare_scenario(node):
-    """Declare ``scenario`` and every scenario key on ``node``; return the Scenario they describe."""
+    """
+    Declare ``scenario`` and every scenario key on
+    ``node``; return the Scenario they describe.
+    """
     try:
         source = declare_parameters(node, SCENARIO_PARAMETERS.subset([SOURCE]))[SOURCE]
         base = resolve_config(source)
         defaults = scenario_parameters(base)
-        kind = declare_parameters(node, SCENARIO_PARAMETERS.subset(['trajectory.type']),
-                                  defaults=defaults)['trajectory.type']
-        if kind != base['trajectory']['type']:      # the base has no values for this type's keys
-            defaults = {key: value for key, value in defaults.items()
-                        if not key.startswith('trajectory.')}
-        keys = [key for key in SCENARIO_PARAMETERS.names if key not in (SOURCE, 'trajectory.type')
-                and (not key.startswith('trajectory.')
-                     or key.partition('.')[2] in TRAJECTORY_KEYS[kind])]
+        kind = declare_parameters(
+            node, SCENARIO_PARAMETERS.subset(['trajectory.type']), defaults=defaults
+        )['trajectory.type']
+        if kind != base['trajectory']['type']:  # the base has no values for this type's keys
+            defaults = {
+                key: value for key, value in defaults.items() if not key.startswith('trajectory.')
+            }
+        keys = [
+            key
+            for key in SCENARIO_PARAMETERS.names
+            if key not in (SOURCE, 'trajectory.type')
+            and (
+                not key.startswith('trajectory.') or key.partition('.')[2] in TRAJECTORY_KEYS[kind]
+            )
+        ]
         values = declare_parameters(node, SCENARIO_PARAMETERS.subset(keys), defaults=defaults)
         overrides = scenario_mapping(values | {'trajectory.type': kind})
         return build_scenario(merge_config(base, overrides))

@@ -1,18 +1,21 @@
-"""The plant's stepping policy, ROS-free: when the plant steps, under which torque, when a state is re-sent and
-when the run ends.
-
-- ``lockstep``: an admitted command (it answers the current state's stamp exactly) advances the plant one
-  control period at once. A state unanswered for ``resend_period`` s of wall time is to be published again;
-  after ``lockstep_timeout`` s without an answer the run fails.
-- ``free_running``: the plant advances on every wall-timer tick. It applies the newest admitted command (one
-  answering a state at most ``command_timeout`` s of simulation time old) and holds the last applied torque when
-  none newer arrived; once the newest admitted command answers a state older than ``command_timeout`` the
-  watchdog applies ``safe_action`` (``zero`` torque or nominal ``gravity`` compensation) until commands return.
-
-A step that leaves the workspace box or makes the state non-finite ends the run with a failure; the command that
-answers the last tick's state ends it without one. Wall times are given by the caller (seconds of a monotonic
-clock), so the policy is tested without a clock or ROS.
 """
+The plant's stepping policy, ROS-free: when the plant steps, under which torque, when a state is
+re-sent and when the run ends.
+
+- ``lockstep``: an admitted command (it answers the current state's stamp exactly) advances the
+  plant one control period at once. A state unanswered for ``resend_period`` s of wall time is to
+  be published again; after ``lockstep_timeout`` s without an answer the run fails.
+- ``free_running``: the plant advances on every wall-timer tick. It applies the newest admitted
+  command (one answering a state at most ``command_timeout`` s of simulation time old) and holds
+  the last applied torque when none newer arrived; once the newest admitted command answers a state
+  older than ``command_timeout`` the watchdog applies ``safe_action`` (``zero`` torque or nominal
+  ``gravity`` compensation) until commands return.
+
+A step that leaves the workspace box or makes the state non-finite ends the run with a failure; the
+command that answers the last tick's state ends it without one. Wall times are given by the caller
+(seconds of a monotonic clock), so the policy is tested without a clock or ROS.
+"""
+
 from __future__ import annotations
 
 from typing import NamedTuple
@@ -20,34 +23,45 @@ from typing import NamedTuple
 import numpy as np
 
 from .model import gravity_vector
-from .safety import PLANT_PARAMETERS, CommandGate, SafetyLimits, StateOutOfBounds
+from .safety import CommandGate, PLANT_PARAMETERS, SafetyLimits, StateOutOfBounds
+
 
 MODES = PLANT_PARAMETERS['mode'].choices
 SAFE_ACTIONS = PLANT_PARAMETERS['safe_action'].choices
-_DEFAULTS = PLANT_PARAMETERS.defaults        #: the plant node's parameter defaults
+_DEFAULTS = PLANT_PARAMETERS.defaults  #: the plant node's parameter defaults
 
 
 class CommandOutcome(NamedTuple):
-    """What offering one command did: whether a new state is to be published, and a refusal's reason."""
+    """
+    What offering one command did: whether a new state is
+    to be published, and a refusal's reason.
+    """
 
     publish: bool
     refusal: str | None
 
 
 class PlantStepper:
-    """Steps ``scenario``'s plant by the policy of ``mode`` (module docstring); holds the run's state.
+    """
+    Steps ``scenario``'s plant by the policy of ``mode`` (module docstring); holds the run's state.
 
-    ``done`` and ``failure`` (None, or what went wrong) tell how the run ended; ``watchdog_active`` whether the
-    safe action is applied. ``command_timeout`` [s] and ``safe_action`` may be changed between calls.
+    ``done`` and ``failure`` (None, or what went wrong) tell how the run ended; ``watchdog_active``
+    whether the safe action is applied. ``command_timeout`` [s] and ``safe_action`` may be changed
+    between calls.
     """
 
-    def __init__(self, scenario, limits: SafetyLimits = SafetyLimits(),
-                 mode: str = _DEFAULTS['mode'], command_timeout: float = 0.0,
-                 safe_action: str = _DEFAULTS['safe_action'],
-                 lockstep_timeout: float = _DEFAULTS['lockstep_timeout'],
-                 resend_period: float = _DEFAULTS['resend_period']):
+    def __init__(
+        self,
+        scenario,
+        limits: SafetyLimits = SafetyLimits(),
+        mode: str = _DEFAULTS['mode'],
+        command_timeout: float = 0.0,
+        safe_action: str = _DEFAULTS['safe_action'],
+        lockstep_timeout: float = _DEFAULTS['lockstep_timeout'],
+        resend_period: float = _DEFAULTS['resend_period'],
+    ):
         if mode not in MODES:
-            raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+            raise ValueError(f'mode must be one of {", ".join(MODES)}, got {mode!r}')
         self.scenario = scenario
         self.plant = scenario.make_plant()
         self.gate = CommandGate(limits)
@@ -56,13 +70,17 @@ class PlantStepper:
         self.safe_action = safe_action
         self.lockstep_timeout = lockstep_timeout
         self.resend_period = resend_period
-        self.applied_torque = np.zeros(3)   #: torque applied over the period that ended at the current state
-        self.pending_torque = None          #: free running: the newest admitted command, not yet applied
+        self.applied_torque = np.zeros(
+            3
+        )  #: torque applied over the period that ended at the current state
+        self.pending_torque = None  #: free running: the newest admitted command, not yet applied
         self.watchdog_active = False
-        self.watchdog_since_ns = None       #: the state time [ns] at which the safe action was last taken up
+        self.watchdog_since_ns = (
+            None  #: the state time [ns] at which the safe action was last taken up
+        )
         self.done = False
         self.failure = None
-        self.last_progress = None           #: wall time [s] of the start or of the last step
+        self.last_progress = None  #: wall time [s] of the start or of the last step
 
     @property
     def time_ns(self) -> int:
@@ -74,7 +92,10 @@ class PlantStepper:
         self.last_progress = now
 
     def offer(self, now: float, stamp: int, names, effort) -> CommandOutcome:
-        """A command answering the state stamped ``stamp`` [ns] arrived at wall time ``now`` [s]."""
+        """
+        A command answering the state stamped ``stamp``
+        [ns] arrived at wall time ``now`` [s].
+        """
         if self.done:
             return CommandOutcome(False, None)
         max_age = 0 if self.mode == 'lockstep' else round(self.command_timeout * 1e9)
@@ -93,14 +114,19 @@ class PlantStepper:
         if self.mode == 'lockstep':
             waited = now - self.last_progress
             if waited > self.lockstep_timeout:
-                self.fail(f'no command answered the state at t = {self.plant.time_ns / 1e9:g} s within '
-                          f'{self.lockstep_timeout:g} s (lockstep_timeout)')
+                self.fail(
+                    f'no command answered the state at t = {self.plant.time_ns / 1e9:g} s within '
+                    f'{self.lockstep_timeout:g} s (lockstep_timeout)'
+                )
                 return False
             return waited >= self.resend_period
         return self.advance(now, self.free_running_torque())
 
     def free_running_torque(self) -> np.ndarray:
-        """The newest admitted command, else the held torque, else (too old) the watchdog's safe action."""
+        """
+        The newest admitted command, else the held torque, else
+        (too old) the watchdog's safe action.
+        """
         if self.pending_torque is not None:
             torque, self.pending_torque = self.pending_torque, None
             self.watchdog_active = False
@@ -108,12 +134,18 @@ class PlantStepper:
         if self.plant.time_ns - (self.gate.last_admitted_stamp or 0) > self.command_timeout * 1e9:
             if not self.watchdog_active:
                 self.watchdog_active, self.watchdog_since_ns = True, self.plant.time_ns
-            return gravity_vector(self.scenario.nominal) if self.safe_action == 'gravity' else np.zeros(3)
+            return (
+                gravity_vector(self.scenario.nominal)
+                if self.safe_action == 'gravity'
+                else np.zeros(3)
+            )
         return self.applied_torque
 
     def advance(self, now: float, torque) -> bool:
-        """Apply ``torque`` over one period; True when the new state (or the last, on a failure) is to be
-        published. The command answering the last tick's state ends the run instead."""
+        """
+        Apply ``torque`` over one period; True when the new state (or the last, on a failure) is to
+        be published. The command answering the last tick's state ends the run instead.
+        """
         if self.plant.tick >= self.scenario.num_ticks:
             self.done = True
             return False

@@ -1,8 +1,9 @@
 """Desired joint trajectories q_d(t), dq_d(t), ddq_d(t) with analytic derivatives (t in s)."""
+
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
@@ -19,8 +20,8 @@ def _vector(values, name: str) -> np.ndarray:
 @dataclass(frozen=True)
 class SineTerm:
     amplitude: np.ndarray  #: per joint [rad or m]
-    frequency: float       #: angular frequency [rad/s]
-    phase: float = 0.0     #: [rad]
+    frequency: float  #: angular frequency [rad/s]
+    phase: float = 0.0  #: [rad]
 
 
 class SumOfSines:
@@ -40,7 +41,7 @@ class SumOfSines:
             s, c = math.sin(angle), math.cos(angle)
             q = q + term.amplitude * s
             velocity = term.amplitude * (term.frequency * c)
-            acceleration = term.amplitude * (-term.frequency ** 2 * s)
+            acceleration = term.amplitude * (-(term.frequency**2) * s)
             dq = velocity if dq is None else dq + velocity
             ddq = acceleration if ddq is None else ddq + acceleration
         return q, dq, ddq
@@ -52,7 +53,10 @@ def sinusoid(offset, amplitude, frequency: float = 1.0, phase: float = 0.0) -> S
 
 
 class Quintic:
-    """Point-to-point quintic from ``start`` to ``goal`` in ``duration`` s, at rest at both ends, then holding."""
+    """
+    Point-to-point quintic from ``start`` to ``goal`` in
+    ``duration`` s, at rest at both ends, then holding.
+    """
 
     def __init__(self, start, goal, duration: float, start_time: float = 0.0):
         if not duration > 0.0:
@@ -64,21 +68,38 @@ class Quintic:
         """(q_d, dq_d, ddq_d) at time t [s]; s(tau) = 10 tau^3 - 15 tau^4 + 6 tau^5."""
         T = self.duration
         tau = min(max((t - self.start_time) / T, 0.0), 1.0)
-        s = tau ** 3 * (10.0 - 15.0 * tau + 6.0 * tau ** 2)
-        ds = 30.0 * tau ** 2 * (1.0 - tau) ** 2 / T
-        dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / T ** 2
+        s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau**2)
+        ds = 30.0 * tau**2 * (1.0 - tau) ** 2 / T
+        dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / T**2
         span = self.goal - self.start
         return self.start + s * span, ds * span, dds * span
 
 
 def from_config(config: dict):
-    """Build a trajectory from a scenario's ``trajectory`` mapping (see the scenario YAML files)."""
+    """
+    Build a trajectory from a scenario's ``trajectory``
+    mapping (see the scenario YAML files).
+    """
     kind = config.get('type')
     if kind == 'sinusoid':
-        return sinusoid(config['offset'], config['amplitude'], config.get('frequency', 1.0), config.get('phase', 0.0))
+        return sinusoid(
+            config['offset'],
+            config['amplitude'],
+            config.get('frequency', 1.0),
+            config.get('phase', 0.0),
+        )
     if kind == 'sum_of_sines':
-        return SumOfSines(config['offset'],
-                          [(term['amplitude'], term['frequency'], term.get('phase', 0.0)) for term in config['terms']])
+        return SumOfSines(
+            config['offset'],
+            [
+                (term['amplitude'], term['frequency'], term.get('phase', 0.0))
+                for term in config['terms']
+            ],
+        )
     if kind == 'quintic':
-        return Quintic(config['start'], config['goal'], config['duration'], config.get('start_time', 0.0))
-    raise ValueError(f"trajectory type must be one of sinusoid, sum_of_sines, quintic; got {kind!r}")
+        return Quintic(
+            config['start'], config['goal'], config['duration'], config.get('start_time', 0.0)
+        )
+    raise ValueError(
+        f'trajectory type must be one of sinusoid, sum_of_sines, quintic; got {kind!r}'
+    )

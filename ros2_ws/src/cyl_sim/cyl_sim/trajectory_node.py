@@ -1,24 +1,28 @@
-"""``trajectory``: publishes the desired q_d, dq_d, ddq_d on /desired as trajectory_msgs/JointTrajectory.
-
-The desired does not depend on the state, so the node publishes it ahead in windows of ``window`` points, one
-per control tick. It follows simulation time through its own clock (``use_sim_time``), checked every
-``poll_period`` s of wall time, and publishes the next window once simulation time has passed the middle of the
-last one, so a controller never waits for it (at 1 kHz, half a 1000-point window is 0.5 s of simulation time).
 """
-from __future__ import annotations
+``trajectory``: publishes the desired q_d, dq_d, ddq_d on /desired as
+trajectory_msgs/JointTrajectory.
 
-from rclpy.clock import Clock, ClockType
-from rclpy.node import Node
-from rclpy.task import Future
-from trajectory_msgs.msg import JointTrajectory
+The desired does not depend on the state, so the node publishes it ahead in windows of ``window``
+points, one per control tick. It follows simulation time through its own clock (``use_sim_time``),
+checked every ``poll_period`` s of wall time, and publishes the next window once simulation time
+has passed the middle of the last one, so a controller never waits for it (at 1 kHz, half a
+1000-point window is 0.5 s of simulation time).
+"""
+
+from __future__ import annotations
 
 from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import desired_window_msg
 from cyl_msgs_util.node_support import declare_settings, end, guarded, on_sim_time, run_node
 from cyl_msgs_util.parameters import package_schema
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+from rclpy.task import Future
+from trajectory_msgs.msg import JointTrajectory
 
 from .integrator import seconds
 from .scenario_parameters import declare_scenario
+
 
 TRAJECTORY_PARAMETERS = package_schema('cyl_sim', 'trajectory')
 
@@ -32,23 +36,37 @@ class TrajectoryNode(Node):
         self.settings = declare_settings(self, TRAJECTORY_PARAMETERS)
         self.publisher = self.create_publisher(JointTrajectory, qos.DESIRED, qos.DESIRED_QOS)
         self.next_tick = 0
-        self.finished = Future()     #: completes once the run's last point is published and due
+        self.finished = Future()  #: completes once the run's last point is published and due
         self.publish_window()
         # a wall-clock timer: a simulation-time timer would not fire before /clock arrives
-        self.create_timer(self.settings.poll_period, guarded(self, self.publish_due),
-                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.create_timer(
+            self.settings.poll_period,
+            guarded(self, self.publish_due),
+            clock=Clock(clock_type=ClockType.STEADY_TIME),
+        )
 
     def publish_window(self) -> None:
-        """Publish the points of ticks next_tick .. next_tick + window - 1 (not past the run's last tick)."""
+        """
+        Publish the points of ticks next_tick .. next_tick +
+        window - 1 (not past the run's last tick).
+        """
         period_ns, last = self.scenario.period_ns, self.scenario.num_ticks
         ticks = range(self.next_tick, min(self.next_tick + self.settings.window, last + 1))
         sample = self.scenario.trajectory.sample
-        self.publisher.publish(desired_window_msg(self.next_tick * period_ns, period_ns,
-                                                  [sample(seconds(k * period_ns)) for k in ticks]))
+        self.publisher.publish(
+            desired_window_msg(
+                self.next_tick * period_ns,
+                period_ns,
+                [sample(seconds(k * period_ns)) for k in ticks],
+            )
+        )
         self.next_tick = ticks.stop
 
     def publish_due(self) -> None:
-        """Publish windows until the published points reach half a window past the current simulation time."""
+        """
+        Publish windows until the published points reach half a
+        window past the current simulation time.
+        """
         tick = self.get_clock().now().nanoseconds // self.scenario.period_ns
         half = self.settings.window // 2
         while self.next_tick <= self.scenario.num_ticks and tick >= self.next_tick - half:

@@ -1,11 +1,16 @@
 """The controllers, by name: ``make_controller('robust', scenario, mode='sign')``."""
+
 from .adaptive_optimal import AdaptiveOptimalController
 from .base import Controller, controller_schema
 from .fopid import FopidController
 from .pid import PidController
 from .robust import RobustController
 
-CONTROLLERS = {cls.name: cls for cls in (RobustController, PidController, FopidController, AdaptiveOptimalController)}
+
+CONTROLLERS = {
+    cls.name: cls
+    for cls in (RobustController, PidController, FopidController, AdaptiveOptimalController)
+}
 
 
 def controller_class(name: str) -> type:
@@ -13,7 +18,9 @@ def controller_class(name: str) -> type:
     try:
         return CONTROLLERS[name]
     except KeyError:
-        raise ValueError(f"unknown controller {name!r}; allowed: {', '.join(CONTROLLERS)}") from None
+        raise ValueError(
+            f'unknown controller {name!r}; allowed: {", ".join(CONTROLLERS)}'
+        ) from None
 
 
 def make_controller(name: str, scenario, **overrides) -> Controller:

@@ -1,42 +1,54 @@
-"""Adaptive optimal baseline, after Torres et al. (2014): LQR gains on the linearised estimated model, plus online
-estimation of the inertial parameters theta = [J13, m2 + 4 m3, m3] (the model is linear in them, see
+"""
+Adaptive optimal baseline, after Torres et al.
+
+(2014): LQR gains on the linearised estimated model, plus online estimation of the inertial
+parameters theta = [J13, m2 + 4 m3, m3] (the model is linear in them, see
 ``cyl_sim.model.regressor``).
 
 The law, with x = [q - q_d; dq - dq_d] and hats for the current estimates:
 
-1. Every ``riccati_period`` s, linearise the estimated error dynamics along the measured state,
-       A = [[0, I], [0, -M^-1 C](q, dq)],  B = [[0], [M^-1](q)],
-   and solve the continuous algebraic Riccati equation A'P + PA - P B R^-1 B' P + Q = 0 (scipy) for
-   K = R^-1 B' P = [K_p  K_d], with Q = diag(q_position I, q_velocity I), R = r I.
-2. Reference velocity dq_r = dq_d - L (q - q_d), L = K_d^-1 K_p, so that -K x = -K_d s with
-   s = dq - dq_r = (dq - dq_d) + L (q - q_d).
-3. tau = Y(q, dq, dq_r, ddq_r) theta_hat - K x, ddq_r = ddq_d - L (dq - dq_d): certainty-equivalence
-   feed-forward of the estimated model plus the optimal feedback.
-4. theta_hat <- theta_hat - h Gamma Y' s (gradient adaptation, explicit Euler at the control period h), then
-   projected onto [theta_min_ratio, theta_max_ratio] x nominal.
+1. Every ``riccati_period`` s, linearise the estimated error dynamics along the measured state, A =
+   [[0, I], [0, -M^-1 C](q, dq)],  B = [[0], [M^-1](q)], and solve the continuous algebraic Riccati
+   equation A'P + PA - P B R^-1 B' P + Q = 0 (scipy) for K = R^-1 B' P = [K_p  K_d], with Q =
+   diag(q_position I, q_velocity I), R = r I.
+2. Reference velocity dq_r = dq_d - L (q - q_d), L = K_d^-1 K_p, so that -K x = -K_d s with s = dq
+   - dq_r = (dq - dq_d) + L (q - q_d).
+3. tau = Y(q, dq, dq_r, ddq_r) theta_hat - K x, ddq_r = ddq_d - L (dq - dq_d):
+   certainty-equivalence feed-forward of the estimated model plus the optimal feedback.
+4. theta_hat <- theta_hat - h Gamma Y' s (gradient adaptation, explicit Euler at the control period
+   h), then projected onto [theta_min_ratio, theta_max_ratio] x nominal.
 
 With the exact dynamics and K_d positive definite, V = 1/2 s'Ms + 1/2 theta~' Gamma^-1 theta~ has
-dV/dt = -s' K_d s (Slotine-Li), so s -> 0 and the estimates stop drifting; with persistent excitation and no
-unmodelled friction or disturbance they converge to the true parameters.
+dV/dt = -s' K_d s (Slotine-Li), so s -> 0 and the estimates stop drifting; with persistent
+excitation and no unmodelled friction or disturbance they converge to the true parameters.
 """
+
 from __future__ import annotations
 
+from cyl_sim.model import coriolis_matrix, inertia_matrix, LumpedParameters, regressor
 import numpy as np
-
-from cyl_sim.model import LumpedParameters, coriolis_matrix, inertia_matrix, regressor
 
 from .base import Controller, controller_schema
 
 
 def lqr_gain(A, B, Q, R):
-    """(K, P) of the continuous-time LQR: P solves A'P + PA - P B R^-1 B' P + Q = 0, K = R^-1 B' P."""
-    from scipy.linalg import solve_continuous_are   # imported on first use: keeps node start-up short
+    """
+    (K, P) of the continuous-time LQR: P solves A'P + PA -
+    P B R^-1 B' P + Q = 0, K = R^-1 B' P.
+    """
+    from scipy.linalg import (
+        solve_continuous_are,
+    )  # imported on first use: keeps node start-up short
+
     P = solve_continuous_are(A, B, Q, R)
     return np.linalg.solve(R, B.T @ P), P
 
 
 def linearised_error_dynamics(params, q, dq):
-    """(A, B) of the error dynamics of the model ``params`` linearised along the measured (q, dq)."""
+    """
+    (A, B) of the error dynamics of the model ``params``
+    linearised along the measured (q, dq).
+    """
     inverse_inertia = np.linalg.inv(inertia_matrix(params, q))
     A = np.zeros((6, 6))
     A[:3, 3:] = np.eye(3)
@@ -46,7 +58,10 @@ def linearised_error_dynamics(params, q, dq):
 
 
 class AdaptiveOptimalController(Controller):
-    """LQR feedback re-solved on the estimated model, with gradient estimation of theta (module docstring)."""
+    """
+    LQR feedback re-solved on the estimated model, with
+    gradient estimation of theta (module docstring).
+    """
 
     name = 'adaptive_optimal'
     schema = controller_schema(name)
@@ -76,7 +91,7 @@ class AdaptiveOptimalController(Controller):
         self.ticks += 1
         position_gain, velocity_gain = self.gain[:, :3], self.gain[:, 3:]
         position_error, velocity_error = q - q_d, dq - dq_d
-        slope = np.linalg.solve(velocity_gain, position_gain)                     # L = K_d^-1 K_p
+        slope = np.linalg.solve(velocity_gain, position_gain)  # L = K_d^-1 K_p
         dq_r = dq_d - slope @ position_error
         ddq_r = ddq_d - slope @ velocity_error
         Y = regressor(model, q, dq, dq_r, ddq_r)

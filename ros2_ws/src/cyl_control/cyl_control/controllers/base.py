@@ -1,4 +1,5 @@
-"""The one controller interface: ``reset()`` and ``compute(t, q, dq, q_d, dq_d, ddq_d) -> tau``.
+"""
+The one controller interface: ``reset()`` and ``compute(t, q, dq, q_d, dq_d, ddq_d) -> tau``.
 
 Each controller's constants are declared in its parameter schema
 (``cyl_control/parameters/<name>.yaml``: default, description, range); the offline engine, the CLI
@@ -6,16 +7,16 @@ and the ROS node shell all build controllers through ``from_scenario``, which ch
 against the schema and hands the controller its frozen value object ``params``
 (``self.params.kp``).
 """
+
 from __future__ import annotations
 
 import dataclasses
-import math
 from itertools import chain
+import math
 
-import numpy as np
-
-from cyl_msgs_util.parameters import ParameterSchema, package_schema
+from cyl_msgs_util.parameters import package_schema, ParameterSchema
 from cyl_sim.model import NUM_JOINTS
+import numpy as np
 
 
 def controller_schema(name: str) -> ParameterSchema:
@@ -27,29 +28,33 @@ class Controller:
     """Base of every controller: validated inputs in, joint torques [N m, N, N] out."""
 
     name = ''
-    schema: ParameterSchema       #: the controller's constants (``controller_schema(name)``)
-    #: ``torque`` receives float arrays of shape (3,); False: lists of three floats, for a law written per
-    #: component (which the batch engine also runs on the rows of (3, B) arrays)
+    schema: ParameterSchema  #: the controller's constants (``controller_schema(name)``)
+    #: ``torque`` receives float arrays of shape (3,); False: lists of three floats, for a law
+    #: written per component (which the batch engine also runs on the rows of (3, B) arrays)
     array_inputs = True
 
     @classmethod
     def defaults(cls, scenario, overrides=None) -> dict:
-        """Default parameter values; a controller whose defaults derive from the scenario (and from the
-        overridden values) overrides this."""
+        """
+        Default parameter values; a controller whose defaults derive from the scenario (and from
+        the overridden values) overrides this.
+        """
         return cls.schema.defaults
 
     @classmethod
     def from_scenario(cls, scenario, **overrides) -> 'Controller':
-        """A controller for ``scenario`` (its nominal model and control period) with some
+        """
+        A controller for ``scenario`` (its nominal model and control period) with some
         parameters overridden; a value the schema refuses is a ValueError (ParameterError) naming
-        the parameter."""
+        the parameter.
+        """
         checked = cls.schema.check(overrides)
         return cls(scenario, cls.schema.frozen(cls.defaults(scenario, checked) | checked))
 
     def __init__(self, scenario, params):
         self.nominal = scenario.nominal
         self.period = scenario.period
-        self.params = params          #: the frozen constants (``schema.frozen``)
+        self.params = params  #: the frozen constants (``schema.frozen``)
 
     @property
     def values(self) -> dict:
@@ -60,21 +65,28 @@ class Controller:
         """Forget all internal state (integrators, memories, estimates)."""
 
     def compute(self, t: float, q, dq, q_d, dq_d, ddq_d) -> np.ndarray:
-        """Joint torques for the measured state (q, dq) and the desired (q_d, dq_d, ddq_d) at time t [s]."""
+        """
+        Joint torques for the measured state (q, dq) and the
+        desired (q_d, dq_d, ddq_d) at time t [s].
+        """
         names = ('q', 'dq', 'q_d', 'dq_d', 'ddq_d')
         try:
-            signals = [v.tolist() if isinstance(v, np.ndarray) else list(map(float, v))
-                       for v in (q, dq, q_d, dq_d, ddq_d)]
+            signals = [
+                v.tolist() if isinstance(v, np.ndarray) else list(map(float, v))
+                for v in (q, dq, q_d, dq_d, ddq_d)
+            ]
             well_formed = all(len(v) == NUM_JOINTS for v in signals)
             finite = well_formed and all(map(math.isfinite, chain.from_iterable(signals)))
-        except (TypeError, ValueError):     # not numbers, or nested (a 2-D array's rows)
+        except (TypeError, ValueError):  # not numbers, or nested (a 2-D array's rows)
             well_formed = False
         if not well_formed:
-            raise ValueError(f'controller inputs {", ".join(names)} must each have {NUM_JOINTS} entries, '
-                             f'got {[np.shape(v) for v in (q, dq, q_d, dq_d, ddq_d)]}')
+            raise ValueError(
+                f'controller inputs {", ".join(names)} must each have {NUM_JOINTS} entries, got '
+                f'{[np.shape(v) for v in (q, dq, q_d, dq_d, ddq_d)]}'
+            )
         if not (finite and math.isfinite(t)):
             bad = [n for n, v in zip(names, signals) if not all(map(math.isfinite, v))]
-            raise ValueError(f"controller input not finite: {', '.join(bad) or 't'}")
+            raise ValueError(f'controller input not finite: {", ".join(bad) or "t"}')
         if self.array_inputs:
             signals = [np.array(v) for v in signals]
         return np.array(self.torque(t, *signals))

@@ -1,12 +1,15 @@
-"""FOPID (PI^lambda D^mu) baseline: tau = kp e + ki D^-lambda e + kd D^mu e per joint, e = q_d - q.
-
-Fractional operators are Grünwald–Letnikov on the error sampled at the control period (``cyl_control.fractional``),
-first order in the step, with a configurable memory length (default: the whole run). No model terms.
 """
+FOPID (PI^lambda D^mu) baseline: tau = kp e + ki D^-lambda e + kd D^mu e per joint, e = q_d - q.
+
+Fractional operators are Grünwald–Letnikov on the error sampled at the control period
+(``cyl_control.fractional``), first order in the step, with a configurable memory length (default:
+the whole run). No model terms.
+"""
+
 from __future__ import annotations
 
-from ..fractional import GrunwaldLetnikov
 from .base import Controller, controller_schema
+from ..fractional import GrunwaldLetnikov
 
 
 class FopidController(Controller):
@@ -28,5 +31,8 @@ class FopidController(Controller):
     def torque(self, t, q, dq, q_d, dq_d, ddq_d):
         error = q_d - q
         gains = self.params
-        return (gains.kp * error + gains.ki * self.integral.update(error)
-                + gains.kd * self.derivative.update(error))
+        return (
+            gains.kp * error
+            + gains.ki * self.integral.update(error)
+            + gains.kd * self.derivative.update(error)
+        )

@@ -1,4 +1,8 @@
-"""PID baseline: tau = kp e + ki integral(e) dt + kd de per joint, no model terms; e = q_d - q (Eq. 10)."""
+"""
+PID baseline: tau = kp e + ki integral(e) dt + kd de per
+joint, no model terms; e = q_d - q (Eq. 10).
+"""
+
 from __future__ import annotations
 
 import numpy as np
@@ -7,10 +11,12 @@ from .base import Controller, controller_schema
 
 
 class PidController(Controller):
-    """The paper's PID with kp, ki, kd = 20, 2, 30 on every joint.
+    """
+    The paper's PID with kp, ki, kd = 20, 2, 30 on every joint.
 
-    The integral is the rectangle sum including the current sample, I_k = I_{k-1} + e_k h (h = control period);
-    de = dq_d - dq uses the measured velocity, so nothing is differentiated numerically.
+    The integral is the rectangle sum including the current sample, I_k = I_{k-1} + e_k h (h =
+    control period); de = dq_d - dq uses the measured velocity, so nothing is differentiated
+    numerically.
     """
 
     name = 'pid'
