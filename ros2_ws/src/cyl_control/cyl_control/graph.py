@@ -42,7 +42,7 @@ class Collector(Node):
         count = scenario.num_ticks + 1
         self.arrays = {
             name: np.full((count, 3), np.nan)
-            for name in ('q', 'dq', 'q_d', 'dq_d', 'ddq_d', 'tau')
+            for name in RunRecord.SIGNALS
         }
         self.create_subscription(JointState, qos.JOINT_STATES, self.on_state, qos.CONTROL_QOS)
         self.create_subscription(JointState, qos.JOINT_COMMANDS, self.on_command, qos.CONTROL_QOS)
