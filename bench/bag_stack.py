@@ -203,8 +203,9 @@ def chunk_summary(bag: Path) -> dict:
 
 def write_bag(writer_name: str, compression: str, path: Path, messages) -> tuple[float, float]:
     """
-    Write ``messages`` into a new bag at ``path``; return (wall, process CPU) time [s] to the
-    closed bag.
+    Write ``messages`` into a new bag at ``path``; return the time it took.
+
+    The time returned is (wall, process CPU) time [s] to the closed bag.
     """
     wall_start, cpu_start = time.perf_counter(), time.process_time()
     writer = WRITERS[writer_name](path, compression)

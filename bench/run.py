@@ -124,9 +124,10 @@ def directory_bytes(path: Path) -> int:
 
 class SolveIvpPlant:
     """
-    The scenario's plant integrated by scipy's solve_ivp (RK45) over each zero-order-hold period,
-    the straightforward way: one solve_ivp call per tick; ``Plant``'s interface, for
-    ``run_offline(plant=...)``.
+    The scenario's plant integrated by scipy's solve_ivp (RK45) over each zero-order-hold period.
+
+    It is integrated the straightforward way: one solve_ivp call per tick. It has ``Plant``'s
+    interface, for ``run_offline(plant=...)``.
     """
 
     def __init__(self, scenario, rtol=1e-8, atol=1e-6):
@@ -163,7 +164,7 @@ class SolveIvpPlant:
 
 
 def solve_ivp_closed_loop(scenario, controller, rtol=1e-8, atol=1e-6):
-    """The offline engine's tick sequence with the plant integrated by ``SolveIvpPlant``."""
+    """Run the offline engine's tick sequence with the plant integrated by ``SolveIvpPlant``."""
     from cyl_control.engine import run_offline
 
     return run_offline(scenario, controller, plant=SolveIvpPlant(scenario, rtol, atol))
@@ -222,8 +223,9 @@ def bench_offline(args, results, samples):
 
 def timed_loop(scenario, controller, time_plant: bool):
     """
-    The offline engine's loop with ``compute`` (and
-    ``Plant.step``) timed one call at a time [ns].
+    Run the offline engine's loop with ``compute`` (and ``Plant.step``) timed.
+
+    Each call is timed one at a time [ns].
     """
     from cyl_sim.integrator import seconds
     from cyl_sim.safety import CommandGate, SafetyLimits
@@ -432,8 +434,10 @@ def bench_pingpong(args, results, samples, domains):
 
 def graph_run(scenario, domain: int, bag: Path | None = None, compression: str = 'zstd'):
     """
-    (wall seconds from the plant's first state to its last, the collected record or None) of one
-    composed run through ``Graph.run``, the way the workbench runs it: with the recorder as
+    Time one composed run through ``Graph.run`` and return its wall time and record.
+
+    Returns (wall seconds from the plant's first state to its last, the collected record or None).
+    The run is composed the way the workbench runs it: with the recorder as
     ``pipeline.run_spec_recorded`` builds the graph (without the collector where ``Graph`` offers
     that), else with the collector.
     """
@@ -536,8 +540,9 @@ def bench_graph(args, results, samples, domains):
 
 def _stamp_ns(serialized: bytes) -> int:
     """
-    header.stamp of a CDR-serialised JointState (4-byte
-    encapsulation header, then int32 sec, uint32 nsec).
+    Return the header.stamp [ns] of a CDR-serialised JointState.
+
+    The payload is a 4-byte encapsulation header, then int32 sec, uint32 nsec.
     """
     sec, nanosec = struct.unpack_from('<iI', serialized, 4)
     return sec * 1_000_000_000 + nanosec
@@ -545,8 +550,9 @@ def _stamp_ns(serialized: bytes) -> int:
 
 def multiprocess_run(scenario, domain: int, tmp: Path, timeout: float = 300.0) -> dict:
     """
-    One lockstep run as three ``ros2 run`` processes; an
-    observer here takes the receive time of each state.
+    Execute one lockstep run as three ``ros2 run`` processes.
+
+    An observer here takes the receive time of each state.
     """
     from cyl_msgs_util import qos
     import rclpy
@@ -689,9 +695,11 @@ def recorder_throughput(
     serialized: list, compression: str, domain: int, bag: Path, burst: int = 500
 ) -> float:
     """
-    Messages per second: JointState messages (pre-serialised) published in bursts of ``burst`` to a
-    RecorderNode in the same process, each burst drained before the next; the bag is finalised
-    inside the timing. Raises if a message was lost.
+    Measure the messages per second a RecorderNode in the same process records.
+
+    JointState messages (pre-serialised) are published in bursts of ``burst`` to the RecorderNode,
+    each burst drained before the next; the bag is finalised inside the timing. Raises if a message
+    was lost.
     """
     from cyl_msgs_util.bag_reader import read_bag
     from cyl_msgs_util import qos
@@ -894,7 +902,7 @@ def write_markdown(results: dict, path: Path) -> None:
 
 
 def git_commit() -> str:
-    """The short commit, with ' + uncommitted changes' when tracked files differ from it."""
+    """Return the short commit, with ' + uncommitted changes' when tracked files differ from it."""
     try:
 
         def git(*command):

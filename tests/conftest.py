@@ -1,6 +1,8 @@
 """
-Shared fixtures: scenarios, an excited disturbance-free scenario, DDS domains, node executables;
-exact CDR bytes of rclpy messages and field comparisons against rosbags' decoded ones.
+Shared fixtures and helpers of the tests.
+
+Fixtures: scenarios, an excited disturbance-free scenario, DDS domains, node executables;
+helpers: exact CDR bytes of rclpy messages and field comparisons against rosbags' decoded ones.
 """
 
 import array
@@ -69,8 +71,9 @@ DOMAINS = itertools.count(random.Random().randrange(101))
 @pytest.fixture
 def ros_domain(monkeypatch):
     """
-    A DDS domain of this test's own (also exported for
-    subprocesses), discovery kept on localhost.
+    Return a DDS domain of this test's own, discovery kept on localhost.
+
+    The domain is also exported for subprocesses.
     """
     domain = 1 + next(DOMAINS) % 101
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
@@ -88,8 +91,10 @@ VENV_BIN = Path(sys.executable).parent
 
 class NodeProcess:
     """
-    A node executable started through ``ros2 run``; its output goes to a file (a pipe nobody reads
-    can fill and stall the node), read back by :meth:`output` for failure messages.
+    A node executable started through ``ros2 run``.
+
+    Its output goes to a file (a pipe nobody reads can fill and stall the node), read back by
+    :meth:`output` for failure messages.
     """
 
     def __init__(self, log_dir: Path, package: str, executable: str, *arguments: str):
@@ -123,8 +128,9 @@ def type_name_of(message) -> str:
 
 def as_rosbags(message):
     """
-    The rclpy message ``message`` as the equal object of rosbags' Jazzy type store (nested messages
-    converted, numeric sequences as numpy arrays).
+    Return the rclpy message ``message`` as the equal object of rosbags' Jazzy type store.
+
+    Nested messages are converted, numeric sequences become numpy arrays.
     """
     fields = {}
     for field, field_type in message.get_fields_and_field_types().items():
@@ -141,8 +147,10 @@ def as_rosbags(message):
 
 def wire_cdr(message) -> bytes:
     """
-    The CDR payload of rclpy message ``message``, of the exact length a raw subscription
-    receives (and the recorder stores); alignment bytes are zero.
+    Return the CDR payload of rclpy message ``message`` as a raw subscription receives it.
+
+    The payload has the exact length a raw subscription receives (and the recorder stores);
+    alignment bytes are zero.
 
     ``rclpy.serialization.serialize_message`` is no substitute: rmw_fastrtps returns its size
     estimate as the length, so a JointTrajectory ends with 12 unused bytes per point, which
@@ -153,8 +161,10 @@ def wire_cdr(message) -> bytes:
 
 def assert_same_fields(expected, actual, where='msg'):
     """
-    Every field of rclpy message ``expected`` equals the same-named attribute of ``actual`` (a
-    rosbags or rclpy message), recursively.
+    Assert that every field of ``expected`` equals the same-named attribute of ``actual``.
+
+    ``expected`` is an rclpy message, ``actual`` a rosbags or rclpy message; fields are compared
+    recursively.
     """
     for field in expected.get_fields_and_field_types():
         want, got, path = getattr(expected, field), getattr(actual, field), f'{where}.{field}'

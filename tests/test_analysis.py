@@ -1,6 +1,7 @@
 """
-Bag analysis and the report: a recorded run reads back to the
-offline engine's record; figures and report.md.
+Tests of bag analysis and the report.
+
+A recorded run reads back to the offline engine's record; figures and report.md.
 """
 
 import copy
@@ -71,8 +72,9 @@ def _permuted_window(msg):
 
 def _window(record, period_ns, start):
     """
-    The /desired message of ticks start .. start + WINDOW -
-    1, as the trajectory node publishes it.
+    Return the /desired message of ticks start .. start + WINDOW - 1.
+
+    The message is as the trajectory node publishes it.
     """
     ticks = range(start, min(start + WINDOW, len(record.time)))
     return desired_window_msg(
@@ -92,9 +94,11 @@ def write_run_bag(
     applied=None,
 ):
     """
-    Record ``record`` as the graph would: state k (effort = torque applied before it), command k,
-    and each /desired window when the clock reaches the middle of the previous one. ``applied``
-    overrides the torques applied over each period (default: the commands).
+    Record ``record`` in a bag at ``path`` as the graph would.
+
+    The bag holds state k (effort = torque applied before it), command k, and each /desired window
+    when the clock reaches the middle of the previous one. ``applied`` overrides the torques
+    applied over each period (default: the commands).
     """
     applied = record.tau if applied is None else applied
     state_msg, window_msg = (
@@ -146,7 +150,7 @@ def _without_ticks(record, ticks):
 
 @pytest.fixture(scope='module')
 def sign_bag(paper_runs, period_ns, tmp_path_factory):
-    """The chattering robust_sign run recorded: (record, bag directory)."""
+    """Return the chattering robust_sign run recorded: (record, bag directory)."""
     record = paper_runs['robust_sign'][0]
     return record, write_run_bag(
         tmp_path_factory.mktemp('bags') / 'robust_sign', record, period_ns
@@ -313,7 +317,7 @@ def _observation(text, start):
 
 
 def _rows_with(rows, **changes):
-    """A deep copy of ``rows`` with ``changes`` {run name: {metric: value}} applied."""
+    """Return a deep copy of ``rows`` with ``changes`` {run name: {metric: value}} applied."""
     changed = copy.deepcopy(rows)
     for row in changed:
         row.update(changes.get(row['name'], {}))

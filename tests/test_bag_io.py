@@ -62,7 +62,11 @@ def installed_interface(type_name: str, suffix: str) -> Path:
 
 
 def rosidl_type_hash(type_name: str) -> str:
-    """The RIHS01 hash rosidl generated for ``'pkg/msg/Type'`` (its ``.json`` type description)."""
+    """
+    Return the RIHS01 hash rosidl generated for ``'pkg/msg/Type'``.
+
+    The hash is read from its ``.json`` type description.
+    """
     description = json.loads(installed_interface(type_name, '.json').read_text())
     (hash_string,) = [
         entry['hash_string']
@@ -77,7 +81,11 @@ def _stamp(time_ns: int) -> Time:
 
 
 def _messages_at(step: int):
-    """The three messages of one 1 ms step: (topic, message) pairs with varied field values."""
+    """
+    Return the three messages of one 1 ms step as (topic, message) pairs.
+
+    The messages have varied field values.
+    """
     time_ns = START_NS + step * 1_000_000
     phase = 2 * math.pi * step / RATE_HZ
     header = Header(stamp=_stamp(time_ns), frame_id='base_link')
@@ -135,7 +143,7 @@ def _write_bag(path, records, compression, chunk_size=TEST_CHUNK_SIZE):
 
 @pytest.fixture(scope='module', params=COMPRESSIONS)
 def bag(request, originals, tmp_path_factory):
-    """A closed bag directory of all originals, one per compression: (compression, path)."""
+    """Return a closed bag directory of all originals, one per compression: (compression, path)."""
     path = tmp_path_factory.mktemp(request.param) / 'cyl_run'
     return request.param, _write_bag(path, originals, request.param)
 
@@ -332,8 +340,10 @@ def test_existing_empty_directory_receives_the_bag(tmp_path):
 
 def test_padded_serialize_message_output_is_refused_by_the_reader(tmp_path):
     """
-    read_messages takes CDR payloads as they travel (what the recorder stores): the trailing
-    bytes of rclpy's serialize_message are an error, not silently skipped.
+    Check that the reader refuses the padded output of rclpy's serialize_message.
+
+    read_messages takes CDR payloads as they travel (what the recorder stores): the trailing bytes
+    of rclpy's serialize_message are an error, not silently skipped.
     """
     trajectory = JointTrajectory(
         joint_names=JOINTS, points=[JointTrajectoryPoint(positions=[0.0, 0.3, 0.5])] * 2
@@ -372,7 +382,7 @@ def _message_types(fields):
 
 @pytest.fixture(scope='module')
 def parameter_bag(tmp_path_factory):
-    """A bag with one topic of a type with nested bounded sequences of same-package types."""
+    """Return a bag with one topic whose type nests bounded sequences of same-package types."""
     path = tmp_path_factory.mktemp('definitions') / 'bag'
     with BagWriter(path) as writer:
         writer.add_topic('/descriptor', 'rcl_interfaces/msg/ParameterDescriptor')
@@ -549,8 +559,9 @@ def test_writer_rejects_misuse(tmp_path):
 
 def test_truncation_anywhere_recovers_a_prefix(tmp_path):
     """
-    A bag cut at any byte (inside a record header too, as a
-    full disk may leave it) reads back a prefix.
+    Check that a bag cut at any byte reads back a prefix.
+
+    The cut may fall inside a record header too, as a full disk may leave it.
     """
     from cyl_msgs_util.bag_reader import read_bag
 

@@ -1,6 +1,7 @@
 """
-The four controllers: laws, stability, fractional
-operator, Riccati, estimation, input checks.
+Tests of the four controllers.
+
+Laws, stability, fractional operator, Riccati, estimation, input checks.
 """
 
 import math
@@ -70,8 +71,9 @@ def test_robust_defaults_follow_the_design_uncertainty(paper):
 
 def test_lyapunov_function_decreases_in_sign_mode(nominal):
     """
-    V = 1/2 S'S decreases every tick of the reaching phase,
-    then stays in the discretisation band.
+    Check that V = 1/2 S'S decreases every tick of the reaching phase.
+
+    After the reaching phase, V stays in the discretisation band.
     """
     controller = make_controller('robust', nominal, mode='sign', c=15.0)
     record = run_offline(nominal, controller)
@@ -178,8 +180,9 @@ def test_unknown_parameter_and_mode_are_refused(paper):
 @pytest.mark.parametrize('alpha', [0.35, 0.8, -0.5, -1.2])
 def test_grunwald_letnikov_agrees_with_differint(alpha):
     """
-    Independent check: differint's GL at the end of the
-    domain equals the streaming operator's value.
+    Check that differint's GL at the end of the domain equals the streaming operator's value.
+
+    differint is an independent check of the streaming operator.
     """
     from differint.differint import GL
 

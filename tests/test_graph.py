@@ -1,6 +1,7 @@
 """
-The ROS 2 graph: lockstep equals the offline engine,
-run-time switching, parameter refusal, processes.
+Tests of the ROS 2 graph.
+
+Lockstep equals the offline engine, run-time switching, parameter refusal, processes.
 """
 
 import subprocess

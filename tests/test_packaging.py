@@ -68,13 +68,13 @@ def snapshot(prefix):
 
 @pytest.fixture(scope='module')
 def no_ros2_path(tmp_path_factory):
-    """A PATH without any ros2 on it."""
+    """Return a PATH without any ros2 on it."""
     return tmp_path_factory.mktemp('empty_path')
 
 
 @pytest.fixture(scope='module')
 def shim_prefix(tmp_path_factory, no_ros2_path):
-    """A fresh prefix the shim has set up (twice, checking it is idempotent)."""
+    """Return a fresh prefix the shim has set up (twice, checking it is idempotent)."""
     prefix = tmp_path_factory.mktemp('prefix')
     run_shim(prefix, no_ros2_path)
     first = snapshot(prefix)
@@ -90,8 +90,10 @@ def ros2(prefix, *args):
 
 def assert_ament_layout(prefix: Path, package: str) -> list:
     """
-    Assert ``prefix`` holds ``package`` as an ament prefix does (index marker, package.xml, config
-    files, an executable ``lib/<package>/<exe>`` per console script); returns those executables.
+    Assert ``prefix`` holds ``package`` as an ament prefix does; return its executables.
+
+    The prefix must hold an index marker, package.xml, config files, and an executable
+    ``lib/<package>/<exe>`` per console script; those executables are returned.
     """
     assert (prefix / INDEX / package).is_file()
     assert (prefix / 'share' / package / 'package.xml').is_file()
@@ -183,7 +185,7 @@ def test_fallback_pkg_verbs(shim_prefix):
 
 @pytest.fixture
 def demo_prefix(tmp_path):
-    """A hand-made ament prefix with a package 'demo' holding shell executables."""
+    """Return a hand-made ament prefix with a package 'demo' holding shell executables."""
     (tmp_path / INDEX).mkdir(parents=True)
     (tmp_path / INDEX / 'demo').touch()
     for rel, body in (

@@ -1,6 +1,7 @@
 """
-Recorded runs end to end: graph + recorder -> bag -> analysis
-equals the offline engine; the paper job; CLI.
+Tests of recorded runs end to end.
+
+Graph + recorder -> bag -> analysis equals the offline engine; the paper job; CLI.
 """
 
 import json

@@ -1,6 +1,7 @@
 """
-Recorder and player nodes: nothing lost, every compression, replay timing, signals, SIGKILL, bad
-output, disk full.
+Tests of the recorder and player nodes.
+
+Nothing lost, every compression, replay timing, signals, SIGKILL, bad output, disk full.
 
 Each test has its own DDS domain (``ros_domain``) and rclpy context; recorders under test run in
 process, or as ``python -m cyl_msgs_util.recorder_node`` subprocesses where signals and exit
@@ -83,8 +84,9 @@ class Graph:
     @contextmanager
     def spinning(self):
         """
-        Spin in a background thread for the duration of the
-        block (the test thread publishes meanwhile).
+        Spin in a background thread for the duration of the block.
+
+        The test thread publishes meanwhile.
         """
         stop = threading.Event()
 
@@ -169,8 +171,9 @@ class Source:
 
     def publish(self, count: int, interval: float = 0.0) -> None:
         """
-        Publish the next ``count`` samples (state and clock),
-        ``interval`` s apart (0: full speed).
+        Publish the next ``count`` samples (state and clock), ``interval`` s apart.
+
+        An ``interval`` of 0 publishes at full speed.
         """
         for k in range(self.sent, self.sent + count):
             self.states.publish(state(k))
@@ -207,7 +210,11 @@ def stamps(bag, topic):
 
 
 def assert_same_messages(expected, decoded):
-    """``decoded`` (rosbags messages read back) has the fields of rclpy messages ``expected``."""
+    """
+    Assert that ``decoded`` has the fields of rclpy messages ``expected``.
+
+    ``decoded`` are the rosbags messages read back.
+    """
     assert len(decoded) == len(expected)
     for index, (want, got) in enumerate(zip(expected, decoded)):
         assert_same_fields(want, got, f'message {index}')
@@ -416,8 +423,9 @@ def test_other_topics_are_recorded_once_discovered_with_the_offered_qos(graph, t
 
 def start_recorder(output, *arguments, **popen_options):
     """
-    A recorder executable (``python -m``) on ROS_DOMAIN_ID,
-    output and log merged into its stdout.
+    Start a recorder executable (``python -m``) on ROS_DOMAIN_ID.
+
+    Its output and log are merged into its stdout.
     """
     return subprocess.Popen(
         [
@@ -439,8 +447,9 @@ def start_recorder(output, *arguments, **popen_options):
 @contextmanager
 def recorder_process(output, *arguments, **popen_options):
     """
-    A started recorder process and a Source in this process
-    that it has matched; the process ends after.
+    Yield a started recorder process and a Source in this process that it has matched.
+
+    The process ends after.
     """
     process = start_recorder(output, *arguments, **popen_options)
     try:
@@ -479,8 +488,9 @@ def wait_for_chunks(bag, messages: int) -> int:
 
 def assert_gap_free_prefix(bag, sent):
     """
-    Each topic's recorded stamps are the first n of the ``sent``
-    samples, n > 0; return the messages stored.
+    Assert each topic's recorded stamps are the first n of the ``sent`` samples, n > 0.
+
+    Return the messages stored.
     """
     total = 0
     for topic in (qos.JOINT_STATES, qos.CLOCK):

@@ -1,6 +1,8 @@
 """
-Fault injection through the nodes: bounds, a silent controller, bad states, a killed controller —
-each with its exact effect (the stepping policy's own cases, ROS-free, are in test_stepping).
+Tests of fault injection through the nodes.
+
+Bounds, a silent controller, bad states, a killed controller — each with its exact effect (the
+stepping policy's own cases, ROS-free, are in test_stepping).
 """
 
 import signal

@@ -1,6 +1,7 @@
 """
-The plant's stepping policy and the controller's desired
-buffer, without ROS: exact effects of each input.
+Tests of the plant's stepping policy and the controller's desired buffer, without ROS.
+
+Exact effects of each input.
 """
 
 import math

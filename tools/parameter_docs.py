@@ -36,7 +36,7 @@ def yaml_value(value) -> str:
 
 
 def parameter_file(comment: str, values: dict) -> str:
-    """A ROS parameter file setting ``values`` on every node (``/**``)."""
+    """Return a ROS parameter file setting ``values`` on every node (``/**``)."""
     lines = [f'    {name}: {yaml_value(value)}' for name, value in values.items()]
     return GENERATED + comment + '/**:\n  ros__parameters:\n' + '\n'.join(lines) + '\n'
 
@@ -52,7 +52,7 @@ def scenario_file() -> str:
 
 
 def paper_parameters() -> dict:
-    """The paper scenario's parameter values, ``scenario`` first."""
+    """Return the paper scenario's parameter values, ``scenario`` first."""
     return {SOURCE: 'paper'} | scenario_parameters(resolve_config('paper'))
 
 
@@ -69,7 +69,7 @@ def controller_file() -> str:
 
 
 def allowed(spec) -> str:
-    """What values ``spec`` allows, in words."""
+    """Describe in words what values ``spec`` allows."""
     parts = [f'one of {", ".join(spec.choices)}'] if spec.choices else []
     if spec.size is not None:
         parts.append(f'{spec.size} entries')
@@ -90,8 +90,10 @@ def allowed(spec) -> str:
 
 def table(schema, prefix: str = '', values: tuple = ('default', None, '(see description)')) -> str:
     """
-    A Markdown table of ``schema``'s parameters (named ``<prefix>.<name>``); ``values``: the
-    heading of the value column, its values (None: the schema's defaults), the text for none.
+    Return a Markdown table of ``schema``'s parameters (named ``<prefix>.<name>``).
+
+    ``values``: the heading of the value column, its values (None: the schema's defaults), the text
+    for none.
     """
     heading, defaults, missing = values
     defaults = schema.defaults if defaults is None else defaults
@@ -108,7 +110,7 @@ def table(schema, prefix: str = '', values: tuple = ('default', None, '(see desc
 
 
 def readme_tables() -> str:
-    """The README's parameter section, between the markers."""
+    """Return the README's parameter section, between the markers."""
     scenario = table(SCENARIO_PARAMETERS, values=('paper', paper_parameters(), '(not in paper)'))
     sections = [
         (

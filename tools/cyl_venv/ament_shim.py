@@ -143,8 +143,9 @@ def install_pth(prefix):
 
 def find_real_ros2(prefix, search_path):
     """
-    Return the first ``ros2`` on ``search_path`` outside
-    ``prefix/bin`` that is not a fallback.
+    Return the first ``ros2`` on ``search_path`` that is not a fallback.
+
+    A ``ros2`` in ``prefix/bin`` is passed over.
     """
     own_bin = (prefix / 'bin').resolve()
     for entry in search_path.split(os.pathsep):
