@@ -1,4 +1,1 @@
-"""
-Controllers for the cylindrical manipulator, the offline
-engine, metrics, analysis and the ``cyl`` CLI.
-"""
+"""Cylindrical-manipulator controllers, offline engine, metrics, analysis and the ``cyl`` CLI."""

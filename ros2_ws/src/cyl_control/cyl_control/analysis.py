@@ -42,8 +42,9 @@ TOPIC_TYPES = {
 @functools.lru_cache(maxsize=None)
 def _joint_order(names: tuple) -> list:
     """
-    ``interface.joint_order``, cached per name tuple; ValueError
-    unless ``names`` is a permutation of joint1..3.
+    Return ``interface.joint_order``, cached per name tuple.
+
+    ValueError unless ``names`` is a permutation of joint1..3.
     """
     order = interface.joint_order(names)
     if order is None:
@@ -56,8 +57,9 @@ def _joint_order(names: tuple) -> list:
 
 def _ordered(values: np.ndarray, order: list | None) -> np.ndarray:
     """
-    A per-joint field in joint1..3 order; an empty field (a
-    command's position, say) stays empty.
+    Return a per-joint field in joint1..3 order.
+
+    An empty field (a command's position, say) stays empty.
     """
     return values if len(values) == 0 else values[order]
 
@@ -70,8 +72,9 @@ def _check_types(message) -> None:
 
 def _read_topics(path) -> dict:
     """
-    {topic: [deserialised messages]} of the bag's three
-    topics; a TruncatedBagWarning passes through.
+    Return {topic: [deserialised messages]} of the bag's three topics.
+
+    A TruncatedBagWarning passes through.
     """
     typestore = jazzy_typestore()
     messages = {topic: [] for topic in TOPIC_TYPES}
@@ -83,8 +86,9 @@ def _read_topics(path) -> dict:
 
 def _joint_states(messages) -> dict:
     """
-    {stamp [ns]: (position, velocity, effort)} in joint1..3
-    order; a repeated stamp keeps its last message.
+    Return {stamp [ns]: (position, velocity, effort)} in joint1..3 order.
+
+    A repeated stamp keeps its last message.
     """
     by_stamp = {}
     for msg in messages:
@@ -114,8 +118,9 @@ def _desired(messages) -> dict:
 
 def _regular_steps(ticks: np.ndarray) -> np.ndarray:
     """
-    For each pair of consecutive ticks [ns], whether they are one
-    control period apart (the smallest spacing).
+    Return, for each pair of consecutive ticks [ns], whether they are one control period apart.
+
+    The control period is the smallest spacing.
     """
     steps = np.diff(ticks)
     return steps == steps.min() if steps.size else np.zeros(0, dtype=bool)
@@ -139,8 +144,10 @@ def _warn_unapplied(
     path, ticks: np.ndarray, regular: np.ndarray, commanded: np.ndarray, applied: np.ndarray
 ) -> None:
     """
-    Warn when a state's effort (the torque applied over the period before it) differs from the
-    previous tick's command, as when a free-running plant held a late command.
+    Warn when a state's effort differs from the previous tick's command.
+
+    The effort is the torque applied over the period before the state; the two differ, for
+    example, when a free-running plant held a late command.
     """
     if applied.shape != commanded.shape:
         return  # states without effort: nothing to compare
@@ -156,7 +163,7 @@ def _warn_unapplied(
 
 def record_from_bag(path) -> RunRecord:
     """
-    The RunRecord of a recorded run: a bag directory or ``.mcap`` file of our recorder.
+    Return the RunRecord of a recorded run: a bag directory or ``.mcap`` file of our recorder.
 
     Times are the tick stamps in s; q [rad, m, m], torques [N m, N, N]. Warns when ticks are
     missing between the first and the last complete tick; a truncated bag (TruncatedBagWarning) is
@@ -185,7 +192,7 @@ def record_from_bag(path) -> RunRecord:
 
 
 def run_name(path) -> str:
-    """A bag's run name: its directory's name, or a lone ``.mcap`` file's stem."""
+    """Return a bag's run name: its directory's name, or a lone ``.mcap`` file's stem."""
     path = Path(path)
     return path.name if path.is_dir() else path.stem
 
@@ -197,8 +204,10 @@ DESCRIPTION_KEYS = ('controller', 'mode', 'k', 'c', 'scenario', 'uncertain')
 
 def run_description(path) -> dict:
     """
-    What the run was, from a bag directory's ``metadata.yaml`` custom_data (JSON values, as
-    ``pipeline.run_spec_recorded`` writes them); {} for a lone ``.mcap`` or a bag without it.
+    Return what the run was, from a bag directory's ``metadata.yaml`` custom_data.
+
+    Its values are JSON values, as ``pipeline.run_spec_recorded`` writes them; {} for a lone
+    ``.mcap`` or a bag without it.
     """
     metadata = Path(path) / 'metadata.yaml'
     if not metadata.is_file():
@@ -213,8 +222,9 @@ def run_description(path) -> dict:
 
 def analyze_bag(path):
     """
-    (record, metrics row) of one bag: the row has DESCRIPTION_KEYS (from the bag, else None), name,
-    bag and the metrics.
+    Return (record, metrics row) of one bag.
+
+    The row has DESCRIPTION_KEYS (from the bag, else None), name, bag and the metrics.
     """
     record = record_from_bag(path)
     row = (

@@ -1,14 +1,14 @@
 """
-Batch engine: many instances of one scenario's closed loop integrated together, vectorised over the
-batch.
+Batch engine: many instances of one scenario's closed loop integrated together.
 
-An instance is the scenario with its own true mass scale (``true_mass_scale``: J13, m2, m3 = scale
-x nominal) and its own controller constants (robust: mode, k, c, ...; pid: kp, ki, kd). Every
-instance runs exactly the tick sequence of the offline engine (``engine.run_offline``): at t_k the
-controller's torque for (q_k, dq_k) and the desired at t_k, clamped to the plant's torque limits
-(``cyl_sim.safety.SafetyLimits``), is held over [t_k, t_k+1) with RK4
-(``cyl_sim.integrator.rk4_step``, ``substeps`` per period). The results equal running each instance
-alone through the offline engine (tests/test_batch.py: every state to 1e-9).
+The integration is vectorised over the batch. An instance is the scenario with its own true mass
+scale (``true_mass_scale``: J13, m2, m3 = scale x nominal) and its own controller constants
+(robust: mode, k, c, ...; pid: kp, ki, kd). Every instance runs exactly the tick sequence of the
+offline engine (``engine.run_offline``): at t_k the controller's torque for (q_k, dq_k) and the
+desired at t_k, clamped to the plant's torque limits (``cyl_sim.safety.SafetyLimits``), is held
+over [t_k, t_k+1) with RK4 (``cyl_sim.integrator.rk4_step``, ``substeps`` per period). The results
+equal running each instance alone through the offline engine (tests/test_batch.py: every state to
+1e-9).
 
 Arrays are joint-major: a batch state is (6, B) (q1..q3, dq1..dq3 rows), torques (3, B);
 per-instance constants are (B,) arrays broadcasting along the joint axis. The scalar modules' code
@@ -60,9 +60,11 @@ DEFAULT_CHUNK = 8192
 @dataclass(frozen=True)
 class Instance:
     """
-    One member of a batch: the scenario with masses ``mass_scale`` x nominal (None: the scenario's
-    own ``true_mass_scale``) under ``controller`` with the constants ``params`` (any of its
-    declared parameters).
+    One member of a batch: a scenario's masses under a controller's constants.
+
+    The scenario with masses ``mass_scale`` x nominal (None: the scenario's own
+    ``true_mass_scale``) under ``controller`` with the constants ``params`` (any of its declared
+    parameters).
     """
 
     mass_scale: float | None = None
@@ -71,16 +73,18 @@ class Instance:
 
     def scenario_overrides(self) -> dict:
         """
-        What makes this instance's scenario out of the batch's:
-        for running it alone (``load_scenario``).
+        Return what makes this instance's scenario out of the batch's.
+
+        It is for running the instance alone (``load_scenario``).
         """
         return {} if self.mass_scale is None else {'true_mass_scale': float(self.mass_scale)}
 
 
 def grid(mass_scale=(None,), k=(None,), c=(None,), mode=('linear',)) -> list:
     """
-    Robust-controller instances for every combination of
-    the given values (None: the default).
+    Return robust-controller instances for every combination of the given values.
+
+    A value of None stands for the default.
     """
     return [
         Instance(
@@ -103,8 +107,9 @@ def sample(
     count: int, mass_range=(0.8, 1.2), seed: int = 0, k=(None,), c=(None,), mode=('linear',)
 ) -> list:
     """
-    ``count`` mass scales drawn uniformly from ``mass_range`` (numpy default_rng(seed)), each under
-    every combination of k, c and mode.
+    Return ``count`` mass scales, each under every combination of k, c and mode.
+
+    The mass scales are drawn uniformly from ``mass_range`` (numpy default_rng(seed)).
     """
     low, high = (float(v) for v in mass_range)
     if count < 1:
@@ -117,9 +122,10 @@ def sample(
 
 class BatchController:
     """
-    Mixin of the batched controllers, listed before the scalar class it batches
-    (``class BatchPid(BatchController, PidController)``): that class's constants as (B,) arrays
-    (a string constant one value for the batch), its signals (3, B) arrays.
+    Mixin of the batched controllers, listed before the scalar class it batches.
+
+    ``class BatchPid(BatchController, PidController)``: that class's constants as (B,) arrays (a
+    string constant one value for the batch), its signals (3, B) arrays.
 
     Built as ``cls(scenario, size, params)``, ``params`` the scalar class's frozen constants with
     (B,) arrays; ``size`` (B) is set before the scalar ``__init__`` runs, so a ``reset`` sizing
@@ -133,8 +139,9 @@ class BatchController:
 
 class BatchRobust(BatchController, RobustController):
     """
-    ``RobustController`` over a batch of one mode; the law is the scalar controller's own,
-    run on the three (B,) rows.
+    ``RobustController`` over a batch of one mode.
+
+    The law is the scalar controller's own, run on the three (B,) rows.
     """
 
     def torque(self, t, q, dq, q_d, dq_d, ddq_d):
@@ -154,8 +161,9 @@ BATCH_CONTROLLERS = tuple(BATCH_CLASSES)
 
 def batch_controller(scenario, controllers: list):
     """
-    One batched controller for scalar ``controllers`` of one class (and, robust, one mode): every
-    numeric constant stacked into a (B,) array.
+    Return one batched controller for scalar ``controllers`` of one class (and, robust, one mode).
+
+    Every numeric constant is stacked into a (B,) array.
     """
     first = controllers[0]
     if first.name not in BATCH_CLASSES:
@@ -229,7 +237,8 @@ class StreamingMetrics:
 
     def result(self, period_ns: int) -> dict:
         """
-        Every METRIC_KEYS entry as an array over the batch;
+        Return every METRIC_KEYS entry as an array over the batch.
+
         ``period_ns`` places the settling tick (t_0 = 0).
         """
         count = self.ticks
@@ -253,8 +262,9 @@ class StreamingMetrics:
 
 def _metric_dicts(arrays: dict, size: int) -> list:
     """
-    Per-instance metric dicts (the shape of ``compute_metrics``) from ``StreamingMetrics.result``
-    arrays.
+    Return per-instance metric dicts from ``StreamingMetrics.result`` arrays.
+
+    The dicts have the shape of ``compute_metrics``.
     """
     rows = []
     for i in range(size):
@@ -292,9 +302,10 @@ class BatchResult:
 
     def rows(self) -> list:
         """
-        One dict per instance: controller, mode, k, c (the values used, defaults included),
-        mass_scale (the effective one), finite, saturated and the metrics (non-finite values as
-        None).
+        Return one dict per instance.
+
+        Its keys: controller, mode, k, c (the values used, defaults included), mass_scale (the
+        effective one), finite, saturated and the metrics (non-finite values as None).
         """
         rows = []
         for instance, scale, values, metrics, finite, saturated in zip(
@@ -325,7 +336,11 @@ def _finite_or_none(value):
 
 
 def _controllers(scenario, instances) -> list:
-    """A validated scalar controller per instance, one object per distinct (controller, params)."""
+    """
+    Return a validated scalar controller per instance.
+
+    There is one object per distinct (controller, params).
+    """
     built, result = {}, []
     for instance in instances:
         if instance.controller not in BATCH_CONTROLLERS:
@@ -342,8 +357,9 @@ def _controllers(scenario, instances) -> list:
 
 def _step(acceleration, X, torque, t0: float, h: float, substeps: int):
     """
-    ``Plant.step`` for a (6, B) state: ``rk4_step`` on its six
-    rows (each a (B,) array) under the held torque.
+    Step a (6, B) state as ``Plant.step`` does.
+
+    It runs ``rk4_step`` on its six rows (each a (B,) array) under the held torque.
     """
     tau1, tau2, tau3 = torque
 
@@ -360,8 +376,10 @@ def _run_chunk(
     scenario, masses, groups, limits, time_axis, record, progress=None, done=0, total=0
 ):
     """
-    (StreamingMetrics.result arrays, finite (B,), saturated (B,), the chunk's RunRecord or
-    None) of the instances of true masses ``masses`` x nominal, ticks at ``time_axis`` [s].
+    Integrate the instances of true masses ``masses`` x nominal, ticks at ``time_axis`` [s].
+
+    Return (StreamingMetrics.result arrays, finite (B,), saturated (B,), the chunk's RunRecord or
+    None).
     """
     size, count = len(masses), len(time_axis)
     nominal = scenario.nominal
@@ -419,8 +437,9 @@ def _run_chunk(
 
 def _chunk_groups(scenario, controllers, keys, members) -> list:
     """
-    (columns, batched controller) for each run of equal
-    (controller, mode) keys in ``members``.
+    Return (columns, batched controller) for each run of equal keys in ``members``.
+
+    The keys are (controller, mode).
     """
     groups, first = [], 0
     while first < len(members):
@@ -435,8 +454,9 @@ def _chunk_groups(scenario, controllers, keys, members) -> list:
 
 def _worker_ready(pause: float) -> int:
     """
-    A pool worker's first task: this module is imported by then;
-    the pause keeps the task off other workers.
+    Return the process id after sleeping ``pause`` s: a pool worker's first task.
+
+    This module is imported by then; the pause keeps the task off other workers.
     """
     time.sleep(pause)
     import os
@@ -454,8 +474,9 @@ def run_batch(
     workers: int = 1,
 ) -> BatchResult:
     """
-    Integrate every instance of ``instances`` (see ``Instance``, ``grid``, ``sample``) on
-    ``scenario``.
+    Integrate every instance of ``instances`` on ``scenario``.
+
+    For the instances see ``Instance``, ``grid`` and ``sample``.
 
     ``record`` keeps every tick of every instance as the result's ``record``, a RunRecord with
     (B, N+1, 3) signals (memory 6 x B x (N+1) x 3 floats: for small batches), and takes the
@@ -556,7 +577,11 @@ def run_batch(
 
 
 def format_sweep_table(rows: list) -> str:
-    """A plain-text table of a sweep, one line per instance (rows of ``BatchResult.rows``)."""
+    """
+    Return a plain-text table of a sweep, one line per instance.
+
+    The lines are the rows of ``BatchResult.rows``.
+    """
     header = (
         f'{"mode":<11}{"k":>6}{"c":>7}{"mass":>8}  '
         f'{"rms_error":>10}{"iae":>9}{"itae":>9}{"final":>10}'

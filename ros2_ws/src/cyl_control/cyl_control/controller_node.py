@@ -1,6 +1,7 @@
 """
-Controller node shell: hosts any controller of ``cyl_control.controllers`` on /joint_states ->
-/joint_commands.
+Controller node shell: hosts any controller of ``cyl_control.controllers``.
+
+The hosted controller answers /joint_states with /joint_commands.
 
 Each executable (``robust_controller``, ``pid_controller``, ``fopid_controller``,
 ``adaptive_optimal_controller``) is this node with its ``controller`` parameter preset;
@@ -78,8 +79,10 @@ class ControllerNode(Node):
 
     def build(self, name: str, changes: dict):
         """
-        A controller ``name`` from its declared parameters with ``changes`` (``<name>.<param>``:
-        value); unset parameters take the controller's scenario-derived defaults.
+        Build a controller ``name`` from its declared parameters with ``changes``.
+
+        ``changes`` maps ``<name>.<param>`` to a value; unset parameters take the controller's
+        scenario-derived defaults.
         """
         cls = controller_class(name)
         values = {
@@ -91,7 +94,7 @@ class ControllerNode(Node):
         )
 
     def parameter_value(self, name: str):
-        """The parameter's value, None while it is unset."""
+        """Return the parameter's value, None while it is unset."""
         try:
             return self.get_parameter(name).value
         except ParameterUninitializedException:

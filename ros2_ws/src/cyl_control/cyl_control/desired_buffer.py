@@ -1,6 +1,7 @@
 """
-The controller's store of desired points, ROS-free: (q_d, dq_d, ddq_d) by stamp, looked up per
-state.
+The controller's store of desired points (q_d, dq_d, ddq_d) by stamp, ROS-free.
+
+The points are looked up per state.
 
 Points arrive in time order (/desired windows are published ahead, in sequence). A state stamped t
 gets the point stamped t, or else the latest earlier point when it is at most ``tolerance_ns``
@@ -33,8 +34,9 @@ class DesiredBuffer:
 
     def at(self, stamp: int):
         """
-        (q_d, dq_d, ddq_d) for a state at ``stamp`` [ns], or None; drops the points older than the
-        one used (or than the latest earlier one).
+        Return (q_d, dq_d, ddq_d) for a state at ``stamp`` [ns], or None.
+
+        Drops the points older than the one used (or than the latest earlier one).
         """
         earlier = []
         for point_stamp in self._points:

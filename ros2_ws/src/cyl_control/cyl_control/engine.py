@@ -85,8 +85,9 @@ def run_offline(
     scenario, controller, progress=None, limits: SafetyLimits = SafetyLimits(), plant=None
 ) -> RunRecord:
     """
-    Simulate ``scenario`` under ``controller``; ``progress(k, N)`` is called every 1000 ticks if
-    given.
+    Simulate ``scenario`` under ``controller``.
+
+    ``progress(k, N)`` is called every 1000 ticks if given.
 
     ``tau`` in the record is the torque the controller commanded; the plant receives it clamped to
     ``limits``. ``plant``: another integrator of the scenario's plant with ``Plant``'s ``time_ns``,

@@ -1,6 +1,5 @@
 """
-Named runs (controller + scenario + overrides), the paper's series of runs, and ``metrics.json``
-output.
+Named runs (controller + scenario + overrides), the paper's run series, ``metrics.json`` output.
 
 The paper's series: Figs. 1-4 use c = 10, k = 1 (sign, then smooth u_rs); Figs. 5-8 u_rs with k in
 {0.5, 1, 2} without, then with uncertainty; Figs. 9-10 compare u_rs at c = 15, k = 1 against PID,
@@ -31,8 +30,9 @@ class RunSpec:
 
     def build(self, scenario_overrides: dict | None = None):
         """
-        (scenario, controller) for this run; ``scenario_overrides`` (e.g. a duration) patch the
-        scenario.
+        Build (scenario, controller) for this run.
+
+        ``scenario_overrides`` (e.g. a duration) patch the scenario.
         """
         scenario = load_scenario(self.scenario)
         if scenario_overrides:
@@ -40,7 +40,7 @@ class RunSpec:
         return scenario, make_controller(self.controller, scenario, **self.overrides)
 
     def describe(self, controller, scenario) -> dict:
-        """The run's identifying fields of metrics.json."""
+        """Return the run's identifying fields of metrics.json."""
         robust = self.controller == 'robust'
         return {
             'name': self.name,
@@ -96,7 +96,7 @@ def write_metrics(out_dir: Path, scenario_config: dict, rows: list) -> Path:
 
 
 def format_table(rows: list) -> str:
-    """A plain-text table of the main metrics, one line per run."""
+    """Return a plain-text table of the main metrics, one line per run."""
     header = (
         f'{"run":<18}{"controller":<18}{"mode":<11}{"k":>5}{"c":>6}  '
         f'{"rms_error":>10}{"iae":>9}{"itae":>9}{"final":>9}{"settle_s":>9}{"torque_tv":>12}'

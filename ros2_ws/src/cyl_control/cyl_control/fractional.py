@@ -13,7 +13,7 @@ import numpy as np
 
 
 def grunwald_letnikov_weights(alpha: float, count: int) -> np.ndarray:
-    """The first ``count`` GL binomial weights (-1)^j binom(alpha, j)."""
+    """Return the first ``count`` GL binomial weights (-1)^j binom(alpha, j)."""
     weights = np.empty(count)
     weights[0] = 1.0
     for j in range(1, count):
@@ -23,8 +23,9 @@ def grunwald_letnikov_weights(alpha: float, count: int) -> np.ndarray:
 
 class GrunwaldLetnikov:
     """
-    Streaming D^alpha of a vector signal sampled every ``step``
-    seconds; ``update(x_k)`` returns D^alpha x(t_k).
+    Streaming D^alpha of a vector signal sampled every ``step`` seconds.
+
+    ``update(x_k)`` returns D^alpha x(t_k).
     """
 
     def __init__(

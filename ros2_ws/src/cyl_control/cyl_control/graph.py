@@ -83,8 +83,9 @@ class Collector(Node):
 @contextmanager
 def isolated_context(domain_id: int | None = None):
     """
-    A fresh rclpy context on ``domain_id`` (default:
-    ROS_DOMAIN_ID or 0), discovery limited to localhost.
+    Yield a fresh rclpy context on ``domain_id``, discovery limited to localhost.
+
+    ``domain_id`` defaults to ROS_DOMAIN_ID or 0.
     """
     os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     context = Context()
@@ -103,8 +104,9 @@ GRAPH_TOPICS = {qos.JOINT_STATES, qos.JOINT_COMMANDS, qos.DESIRED, qos.CLOCK}
 
 def wait_for_discovery(executor, nodes, deadline: float) -> None:
     """
-    Spin until every graph-topic publisher and subscription of
-    ``nodes`` is matched, so nothing is lost.
+    Spin until every graph-topic publisher and subscription of ``nodes`` is matched.
+
+    Waiting for the matches means nothing published is lost.
     """
 
     def unmatched():
@@ -132,8 +134,9 @@ def wait_for_discovery(executor, nodes, deadline: float) -> None:
 
 class Graph:
     """
-    The composed graph of one run; use as a context manager, then ``run()`` (or ``start`` and
-    ``spin_until``).
+    The composed graph of one run.
+
+    Use it as a context manager, then ``run()`` (or ``start`` and ``spin_until``).
 
     ``extra_nodes``: callables ``(context) -> Node`` added to the executor (a recorder, say).
     """
@@ -205,8 +208,9 @@ class Graph:
 
     def start(self, timeout: float = 30.0) -> None:
         """
-        Wait until every node has discovered its peers and the controller holds the first desired,
-        then let the plant publish its first state.
+        Wait until every node has discovered its peers and the controller holds the first desired.
+
+        Then let the plant publish its first state.
         """
         deadline = time.monotonic() + timeout
         wait_for_discovery(self.executor, self.nodes, deadline)
@@ -230,11 +234,11 @@ class Graph:
 
     def run(self, timeout: float = 600.0, progress=None) -> RunRecord | None:
         """
-        Start, run to the end of the scenario and return the collected record (None without a
-        collector).
+        Start, run to the end of the scenario and return the collected record.
 
-        The executor spins in C++ until the plant's ``finished`` future completes, returning to
-        Python only every ``PROGRESS_PERIOD`` s for ``progress(tick, N)`` and the timeout.
+        The record is None without a collector. The executor spins in C++ until the plant's
+        ``finished`` future completes, returning to Python only every ``PROGRESS_PERIOD`` s for
+        ``progress(tick, N)`` and the timeout.
         """
         self.start()
         report = (
@@ -264,8 +268,9 @@ def run_graph(
     **graph_options,
 ) -> RunRecord:
     """
-    Run ``scenario`` through the ROS graph with ``controller``
-    (its parameters ``overrides``); see ``Graph``.
+    Run ``scenario`` through the ROS graph with ``controller`` (its parameters ``overrides``).
+
+    See ``Graph``.
     """
     with Graph(scenario, controller, overrides, **graph_options) as graph:
         return graph.run(timeout, progress)

@@ -33,8 +33,9 @@ def _trapezoid(values: np.ndarray, time: np.ndarray) -> float:
 
 def settling_time(time: np.ndarray, error_norm: np.ndarray, threshold: float = SETTLING_THRESHOLD):
     """
-    First t_k after which ||e|| stays below ``threshold``
-    up to the end; None if it never does.
+    Return the first t_k after which ||e|| stays below ``threshold`` up to the end.
+
+    Return None if it never does.
     """
     above = np.flatnonzero(error_norm >= threshold)
     if above.size == 0:
@@ -46,8 +47,9 @@ def settling_time(time: np.ndarray, error_norm: np.ndarray, threshold: float = S
 
 def compute_metrics(time, error, torque) -> dict:
     """
-    The metrics of METRIC_KEYS for tick times (N+1,) [s], errors
-    e = q_d - q (N+1, 3) and torques (N+1, 3).
+    Return the metrics of METRIC_KEYS for tick times, errors and torques.
+
+    The tick times are (N+1,) [s], the errors e = q_d - q (N+1, 3) and the torques (N+1, 3).
     """
     time, error, torque = (np.asarray(a, dtype=float) for a in (time, error, torque))
     if (

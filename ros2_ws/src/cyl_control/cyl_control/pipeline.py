@@ -1,6 +1,5 @@
 """
-Recorded runs: a run through the ROS graph with the recorder, one bag per run, analysed back from
-its bag.
+Recorded runs: ROS graph runs with the recorder, one bag per run, analysed back from its bag.
 
 ``paper(out_dir)`` is the main job: the paper's whole series (experiments.PAPER_SERIES) through the
 graph, ``out_dir/bags/<run>/`` per run, then ``metrics.json`` (``bag`` relative to ``out_dir``),
@@ -26,8 +25,9 @@ from .report import paper_figures, write_report
 
 def recorder_factory(bag: Path, compression: str = 'zstd', custom_data: dict | None = None):
     """
-    An ``extra_nodes`` entry for ``Graph``: a recorder writing
-    ``bag`` (``custom_data`` into its metadata).
+    Return an ``extra_nodes`` entry for ``Graph``: a recorder writing ``bag``.
+
+    The recorder writes ``custom_data`` into the bag's metadata.
     """
     pairs = [f'{key}={value}' for key, value in (custom_data or {}).items()] or ['']
 
@@ -46,9 +46,10 @@ def recorder_factory(bag: Path, compression: str = 'zstd', custom_data: dict | N
 
 def run_spec_recorded(spec, bag: Path, scenario_overrides: dict | None = None, progress=None):
     """
-    (record read back from ``bag``, metrics row) of ``spec`` run through the graph with the
-    recorder; the run's description (``RunSpec.describe``) goes into the bag's custom_data as JSON
-    values.
+    Run ``spec`` through the graph with the recorder and analyse its bag.
+
+    Return (record read back from ``bag``, metrics row). The run's description
+    (``RunSpec.describe``) goes into the bag's custom_data as JSON values.
     """
     scenario, controller = spec.build(scenario_overrides)
     description = spec.describe(controller, scenario)
@@ -74,8 +75,9 @@ def paper(
     offline: bool = False,
 ) -> list:
     """
-    The main job (module docstring); ``offline`` runs the
-    ROS-free engine instead (no bags). Returns the rows.
+    Run the main job (module docstring) and return the rows.
+
+    ``offline`` runs the ROS-free engine instead (no bags).
     """
     out_dir = Path(out_dir)
     records, rows = {}, []

@@ -47,15 +47,16 @@ CHATTER_RATIO = 10.0  #: torque total variation ratio, sign vs u_rs, that counts
 
 
 def _runs_of_figure(number: int) -> list:
-    """The PAPER_SERIES run names drawn in paper figure ``number``."""
+    """Return the PAPER_SERIES run names drawn in paper figure ``number``."""
     return [spec.name for spec in PAPER_SERIES if number in spec.figures]
 
 
 @dataclass(frozen=True)
 class PaperFigure:
     """
-    One of the paper's figures: its number, file stem, kind
-    ('tracking', 'torque', 'error_norm') and title.
+    One of the paper's figures: its number, file stem, kind and title.
+
+    The kind is 'tracking', 'torque' or 'error_norm'.
     """
 
     number: int
@@ -65,7 +66,7 @@ class PaperFigure:
 
     @property
     def runs(self) -> list:
-        """The PAPER_SERIES run names drawn in this figure."""
+        """Return the PAPER_SERIES run names drawn in this figure."""
         return _runs_of_figure(self.number)
 
 
@@ -135,8 +136,9 @@ UNCERTAIN_GAIN_RUNS = tuple(
 
 def run_label(name: str) -> str:
     """
-    Legend label of a run: the paper's name for it, 'k =
-    ...' in a gain series, else the run name.
+    Return the legend label of a run.
+
+    It is the paper's name for it, 'k = ...' in a gain series, else the run name.
     """
     if name in RUN_LABELS:
         return RUN_LABELS[name]
@@ -149,9 +151,10 @@ def run_label(name: str) -> str:
 
 def decimate(time: np.ndarray, values: np.ndarray, max_points: int = MAX_PLOT_POINTS):
     """
-    (time, values) of a 1-D series cut to at most ``max_points`` samples: each of up to max_points
-    / 2 buckets keeps its minimum and maximum, in time order, so peaks and the band of an
-    oscillation survive.
+    Return (time, values) of a 1-D series cut to at most ``max_points`` samples.
+
+    Each of up to max_points / 2 buckets keeps its minimum and maximum, in time order, so peaks and
+    the band of an oscillation survive.
     """
     if len(values) <= max_points:
         return time, values
@@ -168,8 +171,9 @@ def decimate(time: np.ndarray, values: np.ndarray, max_points: int = MAX_PLOT_PO
 
 def _figure(rows: int, columns: int, title: str, axes_height: float = 2.0):
     """
-    A figure of rows x columns axes with fixed margins [in]
-    (constrained layout would double the drawing time).
+    Return a figure of rows x columns axes with fixed margins [in].
+
+    The margins are fixed: constrained layout would double the drawing time.
     """
     left, right, bottom, row_gap, column_gap = 0.9, 0.2, 0.55, 0.45, 0.75
     top = 0.65 if columns > 1 else 0.45  # room for the suptitle, and for column titles
@@ -191,8 +195,9 @@ def _figure(rows: int, columns: int, title: str, axes_height: float = 2.0):
 
 def tracking_figure(records: dict, title: str) -> Figure:
     """
-    One subplot per joint: the desired (dashed, from the
-    first run) and each run's actual q against t.
+    Return the tracking figure: one subplot per joint.
+
+    Each subplot has the desired (dashed, from the first run) and each run's actual q against t.
     """
     figure, axes = _figure(3, 1, title)
     first = next(iter(records.values()))
@@ -219,8 +224,9 @@ def _zoom_window(time: np.ndarray) -> np.ndarray:
 
 def torque_figure(records: dict, title: str) -> Figure:
     """
-    One row per joint: the whole run (decimated) and a
-    full-resolution ZOOM_SPAN s window at mid-run.
+    Return the torque figure: one row per joint.
+
+    Each row has the whole run (decimated) and a full-resolution ZOOM_SPAN s window at mid-run.
     """
     figure, axes = _figure(3, 2, title)
     for name, record in records.items():
@@ -302,8 +308,9 @@ def paper_figures(records: dict, out_dir) -> list[Path]:
 
 def run_figures(record, out_dir, prefix: str) -> list[Path]:
     """
-    Write ``out_dir/<prefix>_tracking.png``,
-    ``_torque.png`` and ``_error_norm.png`` of one run.
+    Write the figures of one run.
+
+    They are ``out_dir/<prefix>_tracking.png``, ``_torque.png`` and ``_error_norm.png``.
     """
     runs = {prefix: record}
     return [
@@ -345,8 +352,9 @@ METRIC_COLUMNS = (
 
 def _number(value) -> str:
     """
-    Compact text of a metric value: 4 significant digits, a
-    list joined by ' / ', None as 'never'.
+    Return compact text of a metric value.
+
+    It has 4 significant digits; a list is joined by ' / ', None is 'never'.
     """
     if value is None:
         return 'never'
@@ -358,7 +366,11 @@ def _number(value) -> str:
 
 
 def _parameter_text(value) -> str:
-    """A scenario value as text: a disabled disturbance as 'off', a mapping as 'key value, ...'."""
+    """
+    Return a scenario value as text.
+
+    A disabled disturbance is 'off', a mapping 'key value, ...'.
+    """
     if isinstance(value, dict):
         if value.get('enabled') is False:
             return 'off'
@@ -404,7 +416,7 @@ def _metrics_section(rows: list) -> list[str]:
 
 
 def _plain(title: str) -> str:
-    """A figure title without mathtext markup, for Markdown: '$u_{rs}$' -> 'u_rs'."""
+    """Return a figure title without mathtext markup, for Markdown: '$u_{rs}$' -> 'u_rs'."""
     return title.translate(str.maketrans('', '', '${}\\'))
 
 
@@ -419,7 +431,11 @@ def _figures_section(out_dir: Path, figures) -> list[str]:
 
 
 def _score(value) -> float:
-    """A tracking metric as a number to minimise; a run that never settles scores infinity."""
+    """
+    Return a tracking metric as a number to minimise.
+
+    A run that never settles scores infinity.
+    """
     return math.inf if value is None else float(value)
 
 
@@ -433,8 +449,9 @@ def _ratio(value, reference) -> str:
 
 def _best(names, by_name: dict, metric: str):
     """
-    The run of ``names`` with the smallest ``metric``; None
-    when none is finite (no run settles).
+    Return the run of ``names`` with the smallest ``metric``.
+
+    Return None when none is finite (no run settles).
     """
     best = min(names, key=lambda name: _score(by_name[name][metric]))
     return None if math.isinf(_score(by_name[best][metric])) else best
@@ -454,8 +471,9 @@ def _comparison_row(metric: str, present: list, baselines: list, by_name: dict):
 
 def _comparison_section(by_name: dict) -> list[str]:
     """
-    Best of the comparison runs per tracking metric, and robust /
-    best baseline; [] without two of those runs.
+    Return the best of the comparison runs per tracking metric, and robust / best baseline.
+
+    Return [] without two of those runs.
     """
     present = [name for name in COMPARISON_RUNS if name in by_name]
     if len(present) < 2:
@@ -488,8 +506,9 @@ def _holds(condition: bool) -> str:
 
 def _tracks_better(claim: str, better: tuple, worse: tuple) -> str:
     """
-    '<claim>. Measured rms ‖e‖ a (label a) vs b (label b): holds'
-    for ``better`` and ``worse`` = (row, label).
+    Return '<claim>. Measured rms ‖e‖ a (label a) vs b (label b): holds'.
+
+    ``better`` and ``worse`` are each (row, label).
     """
     (good, good_label), (bad, bad_label) = better, worse
     return (
@@ -522,8 +541,9 @@ def _sign_chatters(by_name):
 
 def _over_gains(by_name, value):
     """
-    ``value(row)`` of the uncertain-k runs in order of k, and the
-    values listed as 'k = 0.5: ..., k = 1: ...'.
+    Return ``value(row)`` of the uncertain-k runs in order of k, and the values listed as text.
+
+    The text is 'k = 0.5: ..., k = 1: ...'.
     """
     values = [value(by_name[name]) for name in UNCERTAIN_GAIN_RUNS]
     listed = ', '.join(
@@ -615,9 +635,10 @@ def _observations_section(by_name: dict) -> list[str]:
 
 def write_report(out_dir, scenario_config: dict, rows: list, figures) -> Path:
     """
-    Write ``out_dir/report.md``: scenario, metrics of every row, the figures (relative links), the
-    comparison of the robust controller with the baselines and the paper's observations checked,
-    all computed from ``rows``.
+    Write ``out_dir/report.md``, all computed from ``rows``.
+
+    It has the scenario, metrics of every row, the figures (relative links), the comparison of the
+    robust controller with the baselines and the paper's observations checked.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)

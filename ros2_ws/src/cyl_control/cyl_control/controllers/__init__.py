@@ -14,7 +14,7 @@ CONTROLLERS = {
 
 
 def controller_class(name: str) -> type:
-    """The controller class registered as ``name``."""
+    """Return the controller class registered as ``name``."""
     try:
         return CONTROLLERS[name]
     except KeyError:
@@ -24,7 +24,11 @@ def controller_class(name: str) -> type:
 
 
 def make_controller(name: str, scenario, **overrides) -> Controller:
-    """A controller ``name`` for ``scenario`` with some of its declared parameters overridden."""
+    """
+    Build a controller ``name`` for ``scenario``.
+
+    ``overrides`` set some of its declared parameters.
+    """
     return controller_class(name).from_scenario(scenario, **overrides)
 
 

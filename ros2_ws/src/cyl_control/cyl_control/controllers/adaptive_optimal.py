@@ -33,8 +33,9 @@ from .base import Controller, controller_schema
 
 def lqr_gain(A, B, Q, R):
     """
-    (K, P) of the continuous-time LQR: P solves A'P + PA -
-    P B R^-1 B' P + Q = 0, K = R^-1 B' P.
+    Return (K, P) of the continuous-time LQR.
+
+    P solves A'P + PA - P B R^-1 B' P + Q = 0, K = R^-1 B' P.
     """
     from scipy.linalg import (
         solve_continuous_are,
@@ -46,8 +47,9 @@ def lqr_gain(A, B, Q, R):
 
 def linearised_error_dynamics(params, q, dq):
     """
-    (A, B) of the error dynamics of the model ``params``
-    linearised along the measured (q, dq).
+    Return (A, B) of the error dynamics of the model ``params``.
+
+    The dynamics are linearised along the measured (q, dq).
     """
     inverse_inertia = np.linalg.inv(inertia_matrix(params, q))
     A = np.zeros((6, 6))
@@ -59,8 +61,9 @@ def linearised_error_dynamics(params, q, dq):
 
 class AdaptiveOptimalController(Controller):
     """
-    LQR feedback re-solved on the estimated model, with
-    gradient estimation of theta (module docstring).
+    LQR feedback re-solved on the estimated model, with gradient estimation of theta.
+
+    See the module docstring.
     """
 
     name = 'adaptive_optimal'
@@ -81,7 +84,7 @@ class AdaptiveOptimalController(Controller):
         self.gain = None
 
     def estimated_parameters(self) -> LumpedParameters:
-        """The model with the current estimates theta_hat."""
+        """Return the model with the current estimates theta_hat."""
         return LumpedParameters(*self.theta, g=self.nominal.g)
 
     def torque(self, t, q, dq, q_d, dq_d, ddq_d):

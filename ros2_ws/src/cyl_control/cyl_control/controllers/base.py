@@ -20,7 +20,11 @@ import numpy as np
 
 
 def controller_schema(name: str) -> ParameterSchema:
-    """The parameter schema of the controller ``name`` (``cyl_control/parameters/<name>.yaml``)."""
+    """
+    Return the parameter schema of the controller ``name``.
+
+    The schema is the package's ``cyl_control/parameters/<name>.yaml``.
+    """
     return package_schema('cyl_control', name)
 
 
@@ -36,17 +40,20 @@ class Controller:
     @classmethod
     def defaults(cls, scenario, overrides=None) -> dict:
         """
-        Default parameter values; a controller whose defaults derive from the scenario (and from
-        the overridden values) overrides this.
+        Return the default parameter values.
+
+        A controller whose defaults derive from the scenario (and from the overridden values)
+        overrides this.
         """
         return cls.schema.defaults
 
     @classmethod
     def from_scenario(cls, scenario, **overrides) -> 'Controller':
         """
-        A controller for ``scenario`` (its nominal model and control period) with some
-        parameters overridden; a value the schema refuses is a ValueError (ParameterError) naming
-        the parameter.
+        Build a controller for ``scenario`` with some parameters overridden.
+
+        The controller takes the scenario's nominal model and control period. A value the schema
+        refuses is a ValueError (ParameterError) naming the parameter.
         """
         checked = cls.schema.check(overrides)
         return cls(scenario, cls.schema.frozen(cls.defaults(scenario, checked) | checked))
@@ -58,7 +65,7 @@ class Controller:
 
     @property
     def values(self) -> dict:
-        """The constants by name."""
+        """Return the constants by name."""
         return dataclasses.asdict(self.params)
 
     def reset(self) -> None:
@@ -66,8 +73,9 @@ class Controller:
 
     def compute(self, t: float, q, dq, q_d, dq_d, ddq_d) -> np.ndarray:
         """
-        Joint torques for the measured state (q, dq) and the
-        desired (q_d, dq_d, ddq_d) at time t [s].
+        Return joint torques for the measured state (q, dq) and the desired at time t [s].
+
+        The desired is (q_d, dq_d, ddq_d).
         """
         names = ('q', 'dq', 'q_d', 'dq_d', 'ddq_d')
         try:
@@ -92,5 +100,5 @@ class Controller:
         return np.array(self.torque(t, *signals))
 
     def torque(self, t, q, dq, q_d, dq_d, ddq_d):
-        """The control law proper, on validated inputs (see ``array_inputs``)."""
+        """Apply the control law proper to validated inputs (see ``array_inputs``)."""
         raise NotImplementedError

@@ -1,6 +1,7 @@
 """
-PID baseline: tau = kp e + ki integral(e) dt + kd de per
-joint, no model terms; e = q_d - q (Eq. 10).
+PID baseline: tau = kp e + ki integral(e) dt + kd de per joint, no model terms.
+
+The error is e = q_d - q (Eq. 10).
 """
 
 from __future__ import annotations

@@ -1,6 +1,5 @@
 """
-The paper's robust controller (Eq. 8, 16, 27-29, 37) with sign, linear and boundary-layer
-switching.
+The paper's robust controller (Eq. 8, 16, 27-29, 37): sign, linear and boundary-layer switching.
 
 Control law, with the nominal model M0, C0, N0 = G0 (the controller knows no friction and no T_d):
 
@@ -43,8 +42,9 @@ MODES = controller_schema('robust')['mode'].choices
 
 def robust_bounds(scenario, c: float) -> dict:
     """
-    Default rho, alpha, beta, d, phi of Eq. 29 for
-    ``scenario``'s design uncertainty (module docstring).
+    Return the default rho, alpha, beta, d, phi of Eq. 29 for ``scenario``'s design uncertainty.
+
+    See the module docstring.
     """
     bounds, nominal = scenario.design_uncertainty, scenario.nominal
     s, radial = bounds.mass_scale, nominal.radial_mass
@@ -76,8 +76,9 @@ def sliding_surface(error, error_rate, c: float):
 
 def norm(vector):
     """
-    Euclidean norm of three components (floats, or
-    equal-shape arrays: one norm per batch member).
+    Return the Euclidean norm of three components.
+
+    The components are floats, or equal-shape arrays: one norm per batch member.
     """
     return (vector[0] * vector[0] + vector[1] * vector[1] + vector[2] * vector[2]) ** 0.5
 
@@ -122,8 +123,10 @@ class RobustController(Controller):
 
     def torque(self, t, q, dq, q_d, dq_d, ddq_d):
         """
-        Per component: three floats each (``array_inputs``
-        False), or three arrays in the batch engine.
+        Apply the law per component.
+
+        The inputs are three floats each (``array_inputs`` False), or three arrays in the batch
+        engine.
         """
         error = [desired - measured for desired, measured in zip(q_d, q)]
         error_rate = [desired - measured for desired, measured in zip(dq_d, dq)]
