@@ -45,10 +45,10 @@ class BagMessage(NamedTuple):
 
 def mcap_files(path) -> list[Path]:
     """
-    The ``.mcap`` files of a bag: ``path`` itself, or a bag directory's files in order.
+    Return the ``.mcap`` files of a bag: ``path`` itself, or a bag directory's files in order.
 
-    A directory's files come from its metadata.yaml ``relative_file_paths`` when present
-    (rosbag2 writes it on close), else from the ``*.mcap`` files in it, sorted by name.
+    A directory's files come from its metadata.yaml ``relative_file_paths`` when present (rosbag2
+    writes it on close), else from the ``*.mcap`` files in it, sorted by name.
     """
     path = Path(path)
     if not path.is_dir():
@@ -134,7 +134,7 @@ def read_bag(path, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
 
 
 def message_class(type_name: str):
-    """The generated Python class of ``'pkg/msg/Type'``."""
+    """Return the generated Python class of ``'pkg/msg/Type'``."""
     try:
         from rosidl_runtime_py.utilities import get_message
     except ImportError:
@@ -146,14 +146,20 @@ def message_class(type_name: str):
 
 @functools.lru_cache(maxsize=1)
 def jazzy_typestore():
-    """The rosbags type store of the ROS 2 Jazzy message types (built once: about 0.1 s)."""
+    """
+    Return the rosbags type store of the ROS 2 Jazzy message types.
+
+    The store is built once (about 0.1 s).
+    """
     return get_typestore(Stores.ROS2_JAZZY)
 
 
 def read_messages(path, topics: Iterable[str] | None = None) -> Iterator[tuple[str, object, int]]:
     """
-    Yield ``(topic, message, log_time_ns)`` of ``read_bag``, each message deserialised by
-    rosbags (``Typestore.deserialize_cdr``) into its Jazzy type store class.
+    Yield ``(topic, message, log_time_ns)`` of ``read_bag``, each message deserialised.
+
+    Each message is deserialised by rosbags (``Typestore.deserialize_cdr``) into its Jazzy type
+    store class.
 
     The bytes must be a CDR payload as it travels (what the recorder stores), not
     ``rclpy.serialization.serialize_message`` output, whose trailing padding (12 bytes per

@@ -98,11 +98,11 @@ class OfferedQos:
     @classmethod
     def from_rclpy(cls, profile) -> OfferedQos:
         """
-        The profile of an ``rclpy.qos.QoSProfile``, read by attribute (rclpy is not imported).
+        Return the profile of an ``rclpy.qos.QoSProfile``, read by attribute.
 
-        Taken as given: a profile built in code has ``system_default`` liveliness and 0 ns
-        (unspecified) durations, where a profile rosbag2 reads from the graph shows the rmw's
-        resolved ``automatic`` and infinite ones; both replay the same.
+        rclpy is not imported. Taken as given: a profile built in code has ``system_default``
+        liveliness and 0 ns (unspecified) durations, where a profile rosbag2 reads from the graph
+        shows the rmw's resolved ``automatic`` and infinite ones; both replay the same.
         """
         return cls(
             depth=profile.depth,
@@ -117,7 +117,7 @@ class OfferedQos:
         )
 
     def as_rosbags_qos(self) -> Qos:
-        """The profile as rosbags' ``Qos``, which its writer lays out as rosbag2 does."""
+        """Return the profile as rosbags' ``Qos``, which its writer lays out as rosbag2 does."""
 
         def duration(ns: int) -> QosTime:
             return QosTime(*divmod(ns, 1_000_000_000))
@@ -155,8 +155,9 @@ class _FlushEveryWrite(io.BufferedWriter):
 
 def _with_ros_distro(bag_metadata: dict) -> dict:
     """
-    The rosbags rosbag2 BagMetadata with rosbag2 Jazzy's ``ros_distro`` (rosbags writes its own
-    name there).
+    Return the rosbags rosbag2 BagMetadata with rosbag2 Jazzy's ``ros_distro``.
+
+    rosbags writes its own name there.
     """
     return bag_metadata | {'ros_distro': ROS_DISTRO}
 
@@ -167,8 +168,9 @@ def _dump_yaml(data) -> str:
 
 class McapChunkStorage:
     """
-    rosbags ``rosbag2.Writer`` storage plugin: one ``<basename>_0.mcap`` file in the bag
-    directory, as rosbag2_storage_mcap writes it.
+    Storage plugin of rosbags' ``rosbag2.Writer``: one ``<basename>_0.mcap`` file.
+
+    The file lies in the bag directory, as rosbag2_storage_mcap writes it.
 
     ``compression`` (a ``COMPRESSIONS`` key) applies per chunk of ``chunk_size`` bytes of
     uncompressed records; chunks reach the file as they fill. Summary, statistics, message and
@@ -197,8 +199,10 @@ class McapChunkStorage:
 
     def add_connection(self, connection: Connection, offered_qos_profiles: str) -> None:
         """
-        A channel whose metadata holds the YAML ``offered_qos_profiles`` and the type's RIHS01
-        ``topic_type_hash``, as rosbag2_storage_mcap's create_topic does.
+        Register the channel of ``connection``, as rosbag2_storage_mcap's create_topic does.
+
+        The channel's metadata holds the YAML ``offered_qos_profiles`` and the type's RIHS01
+        ``topic_type_hash``.
         """
         self._channel_ids[connection.id] = self._mcap.register_channel(
             topic=connection.topic,
@@ -221,8 +225,10 @@ class McapChunkStorage:
 
     def close(self, version: int, metadata: str) -> None:
         """
-        Finish the file with rosbag2_storage_mcap's Metadata record ``rosbag2``: key
-        ``serialized_metadata`` = the YAML BagMetadata ``metadata``, then summary and footer.
+        Finish the file: rosbag2_storage_mcap's Metadata record ``rosbag2``, summary and footer.
+
+        The record's key ``serialized_metadata`` holds the YAML BagMetadata ``metadata``; summary
+        and footer follow it.
         """
         bag_metadata = _with_ros_distro(yaml.safe_load(metadata))
         self._mcap.add_metadata('rosbag2', {'serialized_metadata': _dump_yaml(bag_metadata)})
@@ -283,8 +289,9 @@ class BagWriter:
 
     def _remove_empty_directory(self) -> None:
         """
-        Refuse a path that is a file or a non-empty directory; remove an empty directory,
-        which rosbags' writer then creates again (it refuses any existing path).
+        Refuse a path that is a file or a non-empty directory; remove an empty directory.
+
+        rosbags' writer then creates the directory again (it refuses any existing path).
         """
         if not self.path.exists():
             return

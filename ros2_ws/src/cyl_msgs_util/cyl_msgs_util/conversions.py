@@ -31,8 +31,9 @@ def clock_msg(ns: int) -> Clock:
 
 def joint_state_msg(ns: int, position=(), velocity=(), effort=()) -> JointState:
     """
-    A JointState for joint1..3 stamped ``ns``; empty fields
-    stay empty (a command carries effort only).
+    Return a JointState for joint1..3 stamped ``ns``.
+
+    Empty fields stay empty (a command carries effort only).
     """
     msg = JointState()
     msg.header.stamp = ns_to_time(ns)
@@ -45,8 +46,9 @@ def joint_state_msg(ns: int, position=(), velocity=(), effort=()) -> JointState:
 
 def joint_state_arrays(msg: JointState):
     """
-    (stamp_ns, q, dq, effort) of a state in joint1..3 order;
-    ValueError if its joint names are not ours.
+    Return (stamp_ns, q, dq, effort) of a state in joint1..3 order.
+
+    Raises ValueError if its joint names are not ours.
     """
     order = joint_order(msg.name)
     if order is None:
@@ -71,8 +73,9 @@ def joint_state_arrays(msg: JointState):
 
 def desired_window_msg(start_ns: int, period_ns: int, samples) -> JointTrajectory:
     """
-    A JointTrajectory stamped ``start_ns`` with one point per
-    control tick from ``samples`` [(q_d, dq_d, ddq_d)].
+    Return a JointTrajectory stamped ``start_ns`` with one point per control tick.
+
+    The points come from ``samples`` [(q_d, dq_d, ddq_d)].
     """
     msg = JointTrajectory()
     msg.header.stamp = ns_to_time(start_ns)
@@ -93,8 +96,9 @@ def desired_window_msg(start_ns: int, period_ns: int, samples) -> JointTrajector
 
 def desired_points(msg: JointTrajectory):
     """
-    Yield (stamp_ns, q_d, dq_d, ddq_d) for every point of a
-    /desired message, in joint1..3 order.
+    Yield (stamp_ns, q_d, dq_d, ddq_d) for every point of a /desired message.
+
+    The values are in joint1..3 order.
     """
     order = joint_order(msg.joint_names)
     if order is None:

@@ -30,8 +30,9 @@ NS_PER_S = 1_000_000_000
 
 def joint_order(names) -> list | None:
     """
-    Indices that put per-joint values named ``names`` in
-    joint1..3 order; None unless a permutation.
+    Return the indices that put per-joint values named ``names`` in joint1..3 order.
+
+    None unless ``names`` is a permutation of the joint names.
     """
     names = list(names)
     if names == list(JOINT_NAMES):
@@ -43,7 +44,8 @@ def joint_order(names) -> list | None:
 
 def stamp_to_ns(stamp) -> int:
     """
-    builtin_interfaces Time or Duration (anything with sec
-    and nanosec) to integer nanoseconds.
+    Convert a builtin_interfaces Time or Duration to integer nanoseconds.
+
+    Anything with sec and nanosec converts.
     """
     return stamp.sec * NS_PER_S + stamp.nanosec

@@ -54,8 +54,9 @@ class ConfigurationError(ParameterError):
 
 def on_sim_time(node_options: dict) -> dict:
     """
-    ``node_options`` with ``use_sim_time`` true unless the caller's overrides set it (every node
-    but the plant, the clock's source, runs on simulation time).
+    Return ``node_options`` with ``use_sim_time`` true unless the caller's overrides set it.
+
+    Every node but the plant, the clock's source, runs on simulation time.
     """
     overrides = list(node_options.get('parameter_overrides', []))
     return node_options | {
@@ -65,8 +66,10 @@ def on_sim_time(node_options: dict) -> dict:
 
 def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
     """
-    The ParameterDescriptor of ``spec``: description (with the choices), read_only and, for a
-    number with bounds, its range (rclpy then refuses values outside it).
+    Return the ParameterDescriptor of ``spec``.
+
+    It holds the description (with the choices), read_only and, for a number with bounds, its range
+    (rclpy then refuses values outside it).
     """
     text = spec.description + (f' (one of: {", ".join(spec.choices)})' if spec.choices else '')
     result = ParameterDescriptor(description=text, read_only=spec.read_only)
@@ -92,11 +95,12 @@ def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
 
 def declare_parameters(node, schema: ParameterSchema, prefix: str = '', defaults=None) -> dict:
     """
-    Declare every parameter of ``schema`` on ``node`` (as ``<prefix>.<name>`` with a prefix)
-    with its descriptor and default (``defaults``, by schema name, supply or replace some); return
-    the checked values by schema name, None where unset. A refused value is a ConfigurationError
-    naming the parameter; a value set later (``ros2 param set``) that the schema refuses is refused
-    with that message as the reason.
+    Declare every parameter of ``schema`` on ``node``; return the checked values by schema name.
+
+    Each is declared (as ``<prefix>.<name>`` with a prefix) with its descriptor and default
+    (``defaults``, by schema name, supply or replace some); the returned values are None where
+    unset. A refused value is a ConfigurationError naming the parameter; a value set later
+    (``ros2 param set``) that the schema refuses is refused with that message as the reason.
     """
     values, specs = {}, {}
     for spec in schema:
@@ -125,7 +129,7 @@ def declare_settings(node, schema: ParameterSchema, prefix: str = '', **defaults
 
 
 def _ros_value(value):
-    """A checked value as rclpy takes it: arrays as lists."""
+    """Return a checked value as rclpy takes it: arrays as lists."""
     return list(value) if isinstance(value, tuple) else value
 
 
@@ -153,10 +157,12 @@ def _refuse_invalid(specs: dict, parameters) -> SetParametersResult:
 
 def print_help(node_class, args) -> None:
     """
-    ``--help`` of a node executable: its module's description and every declared parameter with its
-    description and value (the node is built, with the given --ros-args, in a private context and a
-    temporary working directory, so that nothing it creates by default, such as a recorder's bag,
-    is left behind).
+    Print the ``--help`` of a node executable.
+
+    The help is its module's description and every declared parameter with its description and
+    value (the node is built, with the given --ros-args, in a private context and a temporary
+    working directory, so that nothing it creates by default, such as a recorder's bag, is left
+    behind).
     """
     module = sys.modules.get(node_class.__module__)
     print((getattr(module, '__doc__', None) or node_class.__doc__ or '').strip() + '\n')
@@ -168,8 +174,10 @@ def print_help(node_class, args) -> None:
 
 def _print_parameters(node_class, context) -> None:
     """
-    Every parameter the node declares; a node (class) that refuses the given or default values
-    still lists what it declared before refusing, and the refusal follows the list.
+    Print every parameter the node declares.
+
+    A node (class) that refuses the given or default values still lists what it declared before
+    refusing, and the refusal follows the list.
     """
     refusal = None
     try:
@@ -200,9 +208,10 @@ def spin_until(
     executor, finished, timeout: float | None = None, every=None, period: float = 0.05
 ) -> bool:
     """
-    Spin ``executor`` until ``finished`` -- a Future (spun in C++ until it completes) or a callable
-    that returns True -- or the executor's context shuts down; ``every()`` is called about every
-    ``period`` s.
+    Spin ``executor`` until ``finished`` or until the executor's context shuts down.
+
+    ``finished`` is a Future (spun in C++ until it completes) or a callable that returns True;
+    ``every()`` is called about every ``period`` s.
 
     The one spin loop of the workbench's nodes and runners. True once finished; False when
     ``timeout`` s (wall time) passed or the context shut down first.
@@ -230,9 +239,10 @@ def end(finished: Future, status: int = 0) -> None:
 
 def run_node(node_class, args=None) -> int:
     """
-    ``main`` of a node executable: init, build, spin on an EventsExecutor until the node's
-    ``finished`` future completes (its result is the exit status) or Ctrl-C; a node without one
-    spins until shut down.
+    Run a node executable (its ``main``): init, build, spin on an EventsExecutor.
+
+    The node spins until its ``finished`` future completes (its result is the exit status) or
+    Ctrl-C; a node without one spins until shut down.
 
     ``-h`` / ``--help`` (before ``--ros-args``) prints the node's description and parameters
     instead.
@@ -269,8 +279,9 @@ def run_node(node_class, args=None) -> int:
 
 class Diagnostics:
     """
-    Publishes one DiagnosticStatus named after the node on
-    /diagnostics (diagnostic_msgs/DiagnosticArray).
+    Publisher of one DiagnosticStatus named after the node on /diagnostics.
+
+    The status goes out as a diagnostic_msgs/DiagnosticArray.
     """
 
     OK, WARN, ERROR, STALE = (bytes([level]) for level in range(4))
@@ -299,8 +310,9 @@ class Diagnostics:
 
 def guarded(node, callback):
     """
-    ``callback`` wrapped so that no exception escapes into the
-    executor: it is logged (throttled) instead.
+    Return ``callback`` wrapped so that no exception escapes into the executor.
+
+    An exception is logged (throttled) instead.
     """
 
     def wrapper(*args):

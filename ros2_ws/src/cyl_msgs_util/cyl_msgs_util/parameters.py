@@ -80,7 +80,7 @@ class ParameterSpec:
         return self.type.removesuffix('_array')
 
     def argument(self, validator: str):
-        """The first argument of ``validator``, None without it."""
+        """Return the first argument of ``validator``, None without it."""
         arguments = dict(self.validation).get(validator)
         return None if arguments is None else arguments[0]
 
@@ -103,8 +103,10 @@ class ParameterSpec:
 
     def check(self, value, subject: str | None = None):
         """
-        ``value`` converted (a double from an int, an array to a tuple), or ParameterError
-        naming ``subject`` (default: ``parameter <name>``) and what is allowed.
+        Return ``value`` converted (a double from an int, an array to a tuple).
+
+        A value that is not allowed raises ParameterError naming ``subject`` (default:
+        ``parameter <name>``) and what is allowed.
         """
         subject = subject or f'parameter {self.name}'
         if not self.is_array:
@@ -170,11 +172,11 @@ class ParameterSchema:
 
     @property
     def defaults(self) -> dict:
-        """The default of every parameter that has one."""
+        """Return the default of every parameter that has one."""
         return {spec.name: spec.default for spec in self if spec.default is not None}
 
     def subset(self, names) -> ParameterSchema:
-        """The schema of ``names`` only, in that order."""
+        """Return the schema of ``names`` only, in that order."""
         specs = {name: self.specs[name] for name in names}
         return ParameterSchema(self.namespace, specs, self.origin)
 
@@ -190,14 +192,22 @@ class ParameterSchema:
 
     @functools.cached_property
     def values_class(self) -> type:
-        """The frozen dataclass of ``frozen``: one field per parameter, dotted names nested."""
+        """
+        Return the frozen dataclass of ``frozen``.
+
+        It has one field per parameter, dotted names nested.
+        """
         cls = _values_class(_class_name(self.namespace), self.names)
         if self.origin:
             cls.__reduce__ = lambda values: (_rebuild, (self.origin, self.names, _flat(values)))
         return cls
 
     def frozen(self, values: dict):
-        """The immutable value object of ``values``: every parameter by name, None where unset."""
+        """
+        Return the immutable value object of ``values``.
+
+        It holds every parameter by name, None where unset.
+        """
         missing = [name for name in self.names if name not in values]
         if missing:
             raise ParameterError(f'parameter {missing[0]} of {self.namespace} has no value')
@@ -239,7 +249,7 @@ def _build(cls: type, values: dict):
 
 
 def _flat(values, prefix: str = '') -> dict:
-    """The values of a frozen value object by dotted name."""
+    """Return the values of a frozen value object by dotted name."""
     flat = {}
     for field in dataclasses.fields(values):
         value = getattr(values, field.name)
@@ -251,13 +261,21 @@ def _flat(values, prefix: str = '') -> dict:
 
 
 def _rebuild(origin: tuple, names: tuple, values: dict):
-    """An unpickled value object, rebuilt as it was (unchecked: a batch's may hold arrays)."""
+    """
+    Rebuild an unpickled value object as it was.
+
+    The object is not checked: a batch's may hold arrays.
+    """
     schema = package_schema(*origin)
     return _build((schema if names == schema.names else schema.subset(names)).values_class, values)
 
 
 def schema_from_mapping(data, source: str) -> ParameterSchema:
-    """The schema in ``data``, a schema file's content; ``source`` names the file in errors."""
+    """
+    Return the schema in ``data``, a schema file's content.
+
+    ``source`` names the file in errors.
+    """
     if not isinstance(data, dict) or len(data) != 1:
         raise ParameterError(
             f'parameter schema {source} must hold one namespace mapping, got {data!r}'
@@ -317,7 +335,7 @@ def _spec(name: str, definition: dict, where: str) -> ParameterSpec:
 
 
 def load_schema(path: str | Path) -> ParameterSchema:
-    """The schema in the YAML file ``path``."""
+    """Return the schema in the YAML file ``path``."""
     path = Path(path)
     try:
         data = yaml.safe_load(path.read_text())
@@ -328,6 +346,6 @@ def load_schema(path: str | Path) -> ParameterSchema:
 
 @functools.cache
 def package_schema(package: str, name: str) -> ParameterSchema:
-    """The schema ``<package>/parameters/<name>.yaml``, shipped as package data."""
+    """Return the schema ``<package>/parameters/<name>.yaml``, shipped as package data."""
     schema = load_schema(importlib.resources.files(package) / 'parameters' / f'{name}.yaml')
     return dataclasses.replace(schema, origin=(package, name))

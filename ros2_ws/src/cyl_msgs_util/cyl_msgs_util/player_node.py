@@ -1,12 +1,11 @@
 """
-``player``: republishes a bag's messages, as stored and never deserialised, with their recorded
-timing.
+``player``: republishes a bag's messages with their recorded timing.
 
-Messages go out in log-time order, message k at ``start + (log_time_k - log_time_0) / rate`` of
-wall time, on a ``TICK_PERIOD`` wall timer (so within about one tick of that). The recorder's log
-time is the receive time on the system clock, and /clock is republished like any topic: nodes with
-``use_sim_time`` follow the bag's simulation time, paced as it was recorded. Header stamps are left
-as recorded.
+The messages are republished as stored and never deserialised. They go out in log-time order,
+message k at ``start + (log_time_k - log_time_0) / rate`` of wall time, on a ``TICK_PERIOD`` wall
+timer (so within about one tick of that). The recorder's log time is the receive time on the system
+clock, and /clock is republished like any topic: nodes with ``use_sim_time`` follow the bag's
+simulation time, paced as it was recorded. Header stamps are left as recorded.
 
 Publishers use the types stored in the bag and the QoS of ``recorder_node.topic_qos``; they are
 created before the first message and ``start_delay`` s of wall time pass before it, for subscribers
@@ -44,11 +43,10 @@ START_DELAY = PLAYER_PARAMETERS['start_delay'].default  #: default wait for the 
 
 class PlayerNode(Node):
     """
-    Thin shell around ``bag_reader.read_bag``: one publisher per recorded topic, raw bytes
-    republished.
+    Thin shell around ``bag_reader.read_bag``: one publisher per recorded topic.
 
-    ``counts`` holds the messages published per topic; ``finished`` completes after the last one
-    (unless ``loop``).
+    Each topic's raw bytes are republished. ``counts`` holds the messages published per topic;
+    ``finished`` completes after the last one (unless ``loop``).
     """
 
     def __init__(self, **node_options):
@@ -98,8 +96,9 @@ class PlayerNode(Node):
 
     def start(self, wall_start_ns: int) -> None:
         """
-        Play the bag from its first message, which is due at
-        ``wall_start_ns`` (time.monotonic_ns).
+        Play the bag from its first message, which is due at ``wall_start_ns``.
+
+        ``wall_start_ns`` is a time.monotonic_ns time.
         """
         self.messages = read_bag(self.settings.bag, self.topics)
         self.pending = next(self.messages)
@@ -108,8 +107,9 @@ class PlayerNode(Node):
 
     def publish_due(self) -> None:
         """
-        Publish every message whose log-time offset, divided by
-        ``rate``, has elapsed on the wall clock.
+        Publish every message whose log-time offset, divided by ``rate``, has elapsed.
+
+        The offset is compared with the time elapsed on the wall clock.
         """
         now_ns = time.monotonic_ns()
         bag_elapsed_ns = (now_ns - self.wall_start_ns) * self.settings.rate
@@ -136,8 +136,9 @@ class PlayerNode(Node):
 
 def replay(bag, rate: float = 1.0, topics=None, context: Context | None = None) -> dict[str, int]:
     """
-    Play ``bag`` once at ``rate`` (``topics``: None for all); return the messages published per
-    topic.
+    Play ``bag`` once at ``rate``; return the messages published per topic.
+
+    ``topics``: None for all.
 
     ``context``: an initialised rclpy Context to publish in; None creates one (domain
     ``ROS_DOMAIN_ID``) for the replay and shuts it down after. Raises ConfigurationError for an

@@ -1,6 +1,7 @@
 """
-``recorder``: records topics, as received and never deserialised, into a rosbag2 MCAP bag
-(``bag_writer``).
+``recorder``: records topics into a rosbag2 MCAP bag (``bag_writer``).
+
+Topics are recorded as received and never deserialised.
 
 What lands in the bag:
 - the message bytes exactly as they arrived: a ``raw=True`` subscription takes the CDR payload off
@@ -64,8 +65,9 @@ EXIT_WRITE_ERROR = 1
 
 def topic_qos(topic: str) -> QoSProfile:
     """
-    The QoS publishers of ``topic`` offer in the workbench
-    (``OTHER_TOPIC_QOS`` for other topics).
+    Return the QoS publishers of ``topic`` offer in the workbench.
+
+    Other topics get ``OTHER_TOPIC_QOS``.
     """
     return WORKBENCH_TOPICS.get(topic, (None, OTHER_TOPIC_QOS))[1]
 
@@ -179,10 +181,7 @@ class RecorderNode(Node):
         )
 
     def discover_topics(self) -> None:
-        """
-        Subscribe to the requested topics outside the
-        workbench that have a publisher of one type.
-        """
+        """Subscribe to requested non-workbench topics that have a publisher of one type."""
         advertised = dict(self.get_topic_names_and_types())
         for topic in [topic for topic in self.undiscovered if topic in advertised]:
             publishers = self.get_publishers_info_by_topic(topic)
@@ -225,16 +224,18 @@ class RecorderNode(Node):
 
     def fail(self, reason: str) -> None:
         """
-        Log ``reason`` as an error, stop recording and end
-        the node with a non-zero exit status.
+        Log ``reason`` as an error, stop recording and end the node.
+
+        The node ends with a non-zero exit status.
         """
         self.get_logger().error(reason)
         end(self.finished, EXIT_WRITE_ERROR)
 
     def close(self) -> None:
         """
-        Finalise the bag (MCAP summary and footer, then
-        metadata.yaml) and stop recording; idempotent.
+        Finalise the bag (MCAP summary and footer, then metadata.yaml) and stop recording.
+
+        Idempotent: closing a closed recorder does nothing.
         """
         if self.closed:
             return
@@ -257,7 +258,7 @@ class RecorderNode(Node):
 
 def main(args=None):
     """
-    ``recorder`` executable: record until SIGINT or SIGTERM, then finalise the bag and exit 0.
+    Run the ``recorder`` executable: record until SIGINT or SIGTERM, finalise the bag, exit 0.
 
     Exit status 2 for a configuration error (unwritable ``output``), 1 after a write error.
     """

@@ -1,6 +1,7 @@
 """
-Cylindrical manipulator simulation: ROS-free core (model,
-integrator, trajectories, scenarios) and node shells.
+Cylindrical manipulator simulation: ROS-free core and node shells.
+
+The core is the model, integrator, trajectories and scenarios.
 """
 
 import os

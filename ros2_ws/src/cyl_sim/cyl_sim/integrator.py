@@ -16,8 +16,9 @@ from .model import Manipulator, NUM_JOINTS
 
 def seconds(time_ns: int) -> float:
     """
-    Integer nanoseconds to float seconds; the one conversion
-    used everywhere (offline and on stamps).
+    Convert integer nanoseconds to float seconds.
+
+    The one conversion used everywhere (offline and on stamps).
     """
     return time_ns / 1e9
 
@@ -51,8 +52,9 @@ def _check_vector(values, name: str) -> np.ndarray:
 
 class Plant:
     """
-    The manipulator advanced one control period at a time,
-    torque held constant over it (zero-order hold).
+    The manipulator advanced one control period at a time.
+
+    The torque is held constant over a period (zero-order hold).
     """
 
     def __init__(self, manipulator: Manipulator, period_ns: int, q0, dq0, substeps: int = 1):

@@ -40,13 +40,14 @@ class ManipulatorParameters:
 
     @property
     def radial_mass(self) -> float:
-        """The ``m2 + 4 m3`` term of Eq. 31-32 [kg]."""
+        """Return the ``m2 + 4 m3`` term of Eq. 31-32 [kg]."""
         return self.m2 + 4.0 * self.m3
 
     def scaled(self, factor: float) -> 'ManipulatorParameters':
         """
-        The same robot with J13, m2 and m3 multiplied by
-        ``factor`` (mass parameter variation).
+        Return the same robot with J13, m2 and m3 multiplied by ``factor``.
+
+        Used for the mass parameter variation.
         """
         return replace(self, J13=self.J13 * factor, m2=self.m2 * factor, m3=self.m3 * factor)
 
@@ -58,8 +59,9 @@ class ManipulatorParameters:
 @dataclass(frozen=True)
 class LumpedParameters:
     """
-    The model in its identifiable form theta = [J13, m2 + 4 m3, m3] (what an estimator finds);
-    every dynamics function below accepts it in place of ``ManipulatorParameters``.
+    The model in its identifiable form theta = [J13, m2 + 4 m3, m3] (what an estimator finds).
+
+    Every dynamics function below accepts it in place of ``ManipulatorParameters``.
     """
 
     J13: float  #: [kg m^2]
@@ -78,8 +80,9 @@ def _three(values, name: str) -> tuple:
 @dataclass(frozen=True)
 class Disturbances:
     """
-    Friction and external disturbance terms of Eq. 1 (Eq.
-    34-36); a zero coefficient switches a term off.
+    Friction and external disturbance terms of Eq. 1 (Eq. 34-36).
+
+    A zero coefficient switches a term off.
     """
 
     viscous: tuple = (0.0, 0.0, 0.0)  #: diagonal of F_d [N s/m or N m s/rad] (Eq. 34)
@@ -102,7 +105,7 @@ class Disturbances:
 
 
 def inertia_diagonal(params: ManipulatorParameters, q) -> np.ndarray:
-    """The diagonal of M(q) (Eq. 31 is diagonal) [kg m^2, kg, kg]."""
+    """Return the diagonal of M(q) (Eq. 31 is diagonal) [kg m^2, kg, kg]."""
     radial = params.radial_mass
     return np.array([params.J13 + radial * q[1] ** 2, radial, params.m3])
 
@@ -131,8 +134,9 @@ def gravity_vector(params: ManipulatorParameters, q=None) -> np.ndarray:
 
 def rigid_body_torque(params: ManipulatorParameters, q, dq, velocity, acceleration) -> tuple:
     """
-    M(q) acceleration + C(q, dq) velocity + G(q), Eq. 31-33 written out per component (M is
-    diagonal, C has three non-zero entries) [N m, N, N].
+    Return M(q) acceleration + C(q, dq) velocity + G(q) of Eq. 31-33 [N m, N, N].
+
+    Eq. 31-33 are written out per component (M is diagonal, C has three non-zero entries).
 
     Each argument is three components: floats (one robot) or equal-shape arrays (a batch; a (3, B)
     array is three (B,) rows). Returns the three components of the torque.
@@ -148,7 +152,7 @@ def rigid_body_torque(params: ManipulatorParameters, q, dq, velocity, accelerati
 
 
 def sign(x):
-    """The sign of x, 0 at 0, for a float or a numpy array."""
+    """Return the sign of x, 0 at 0, for a float or a numpy array."""
     if isinstance(x, np.ndarray):
         return np.sign(x)
     return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
@@ -189,8 +193,9 @@ def regressor(params: ManipulatorParameters, q, dq, velocity, acceleration) -> n
 @dataclass(frozen=True)
 class Manipulator:
     """
-    The true plant: inertial parameters plus disturbances;
-    evaluates Eq. 1 for the joint accelerations.
+    The true plant: inertial parameters plus disturbances.
+
+    It evaluates Eq. 1 for the joint accelerations.
     """
 
     params: ManipulatorParameters = field(default_factory=ManipulatorParameters)
@@ -209,7 +214,7 @@ class Manipulator:
 
     def joint_acceleration(self, t, q1, q2, q3, dq1, dq2, dq3, tau1, tau2, tau3):
         """
-        The acceleration ddq of Eq. 1 solved for it; M is diagonal, so component-wise.
+        Return the acceleration ddq of Eq. 1 solved for it; M is diagonal, so component-wise.
 
         Arguments are floats (one robot) or equal-shape arrays (a batch); t in s is shared. Returns
         (ddq1, ddq2, ddq3).
@@ -228,7 +233,11 @@ class Manipulator:
         return ddq1, ddq2, ddq3
 
     def inverse_dynamics(self, t: float, q, dq, ddq) -> np.ndarray:
-        """The torque tau of Eq. 1 for a given motion (used to check ``joint_acceleration``)."""
+        """
+        Return the torque tau of Eq. 1 for a given motion.
+
+        It is used to check ``joint_acceleration``.
+        """
         return (
             inertia_matrix(self.params, q) @ ddq
             + coriolis_matrix(self.params, q, dq) @ dq

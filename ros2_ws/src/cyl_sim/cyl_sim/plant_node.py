@@ -1,10 +1,9 @@
 """
-``plant``: integrates the uncertain manipulator (Eq. 1, 30-36) and publishes /clock and
-/joint_states.
+``plant``: integrates the uncertain manipulator and publishes /clock and /joint_states.
 
-Each /joint_states message is the state at its stamp t_k (simulation time); its effort is the
-torque applied over the period that ended there. A /joint_commands message answers the state with
-the same stamp.
+The manipulator is that of Eq. 1, 30-36. Each /joint_states message is the state at its stamp t_k
+(simulation time); its effort is the torque applied over the period that ended there. A
+/joint_commands message answers the state with the same stamp.
 
 Parameter ``mode`` chooses the stepping policy (``cyl_sim.stepping``): ``lockstep`` advances one
 period when the command stamped t_k arrives (re-publishing the state every ``resend_period`` s
@@ -85,12 +84,12 @@ class PlantNode(Node):
 
     @property
     def plant(self):
-        """The integrator (``cyl_sim.integrator.Plant``) at the current state."""
+        """Return the integrator (``cyl_sim.integrator.Plant``) at the current state."""
         return self.stepper.plant
 
     @property
     def failure(self) -> str | None:
-        """What ended the run with an error; None while running or after a complete run."""
+        """Return what ended the run with an error; None while running or after a complete run."""
         return self.stepper.failure
 
     def start(self) -> None:
@@ -142,8 +141,9 @@ class PlantNode(Node):
 
     def react(self, publish: bool, watchdog_before: bool) -> None:
         """
-        Publish the state, report a watchdog change and end the
-        run, as the stepper's last call asks.
+        Publish the state, report a watchdog change and end the run.
+
+        Each happens only when the stepper's last call asks for it.
         """
         if publish:
             self.publish_state()

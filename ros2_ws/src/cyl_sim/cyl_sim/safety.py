@@ -27,8 +27,9 @@ PLANT_PARAMETERS = package_schema('cyl_sim', 'plant')  #: the plant's schema: li
 @dataclass(frozen=True)
 class SafetyLimits:
     """
-    Torque limits and the workspace box; the defaults, the plant's parameter defaults, are
-    generous: tighten them for a real robot.
+    Torque limits and the workspace box.
+
+    The defaults, the plant's parameter defaults, are generous: tighten them for a real robot.
     """
 
     torque_limit: tuple = PLANT_PARAMETERS['torque_limit'].default  #: |tau_i| bound [N m, N, N]
@@ -52,8 +53,9 @@ class SafetyLimits:
 
 class StateOutOfBounds(RuntimeError):
     """
-    The plant left its workspace or its state became
-    non-finite; the message says which and where.
+    The plant left its workspace or its state became non-finite.
+
+    The message says which and where.
     """
 
 
@@ -69,8 +71,10 @@ class CommandGate:
 
     def admit(self, expected_stamp: int, stamp: int, names, effort, max_age: int = 0):
         """
-        (clamped torque, None) if the command is admissible for the state at ``expected_stamp``
-        [ns], accepting stamps down to ``max_age`` ns older; else (None, reason).
+        Return (clamped torque, None) if the command is admissible, else (None, reason).
+
+        Admissibility is judged against the state at ``expected_stamp`` [ns], accepting stamps
+        down to ``max_age`` ns older.
         """
         reason = self._refusal(expected_stamp, stamp, list(names), effort, max_age)
         if reason is not None:

@@ -57,8 +57,9 @@ def _read_yaml(path: Path) -> dict:
 
 def checked_value(path: str, value):
     """
-    ``value`` of the scenario key ``path`` checked against the schema (ScenarioError naming
-    the key).
+    Return ``value`` of the scenario key ``path`` checked against the schema.
+
+    A refused value raises ScenarioError naming the key.
     """
     try:
         return SCENARIO_PARAMETERS[path].check(value, f"scenario key '{path}'")
@@ -68,8 +69,9 @@ def checked_value(path: str, value):
 
 def _merge_checked(base: dict, override: dict, prefix: str = '') -> dict:
     """
-    ``override`` merged into a copy of ``base``; keys must exist in ``base``, values fit the
-    schema.
+    Return ``override`` merged into a copy of ``base``.
+
+    Keys must exist in ``base``, values fit the schema.
     """
     merged = copy.deepcopy(base)
     for key, value in override.items():
@@ -98,8 +100,9 @@ def _merge_checked(base: dict, override: dict, prefix: str = '') -> dict:
 
 def resolve_config(source: str | Path | dict) -> dict:
     """
-    The full, validated scenario mapping for a built-in name, a YAML path or a mapping (each
-    merged over paper).
+    Return the full, validated scenario mapping for a built-in name, a YAML path or a mapping.
+
+    Each is merged over paper.
     """
     paper = _read_yaml(SCENARIO_DIR / 'paper.yaml')
     if isinstance(source, dict):
@@ -119,7 +122,7 @@ def resolve_config(source: str | Path | dict) -> dict:
 
 
 def merge_config(config: dict, overrides: dict) -> dict:
-    """``overrides`` (a partial mapping) merged over the resolved ``config``, validated."""
+    """Return ``overrides`` (a partial mapping) merged over the resolved ``config``, validated."""
     merged = _merge_checked(config, overrides)
     _check_trajectory(merged['trajectory'])
     return merged
@@ -179,12 +182,16 @@ class Scenario:
         return self.period_ns / 1e9
 
     def make_plant(self) -> Plant:
-        """The true plant at the initial state."""
+        """Return the true plant at the initial state."""
         return Plant(self.plant, self.period_ns, self.q0, self.dq0, self.substeps)
 
     @property
     def uncertain(self) -> bool:
-        """True when the plant differs from the nominal model (masses, friction or disturbance)."""
+        """
+        Return True when the plant differs from the nominal model.
+
+        It differs in masses, friction or disturbance.
+        """
         d = self.plant.disturbances
         return self.plant.params != self.nominal or any(
             any(v) for v in (d.viscous, d.static, d.external)
@@ -197,7 +204,7 @@ def _term(config: dict, name: str, field: str) -> tuple:
 
 
 def build_scenario(config: dict) -> Scenario:
-    """A ``Scenario`` from a resolved mapping (``resolve_config``)."""
+    """Build a ``Scenario`` from a resolved mapping (``resolve_config``)."""
     duration, period = float(config['duration']), float(config['control_period'])
     period_ns = round(period * 1e9)
     if abs(period_ns - period * 1e9) > 1e-6 or period_ns < 1:
@@ -238,7 +245,8 @@ def build_scenario(config: dict) -> Scenario:
 
 def load_scenario(source: str | Path | dict = 'paper') -> Scenario:
     """
-    Resolve and build a scenario: 'paper', 'nominal', a YAML
-    path, or a mapping merged over 'paper'.
+    Resolve and build a scenario.
+
+    The scenario is 'paper', 'nominal', a YAML path, or a mapping merged over 'paper'.
     """
     return build_scenario(resolve_config(source))

@@ -30,8 +30,10 @@ TERM_FIELDS = 5  #: numbers per sum_of_sines term: amplitude (3), frequency, pha
 
 def scenario_parameters(config: dict, prefix: str = '') -> dict:
     """
-    The scenario keys of a resolved ``config`` as parameter values by dotted name (of the
-    schema's types: arrays as float lists, sum_of_sines terms as one flat array).
+    Return the scenario keys of a resolved ``config`` as parameter values by dotted name.
+
+    The values are of the schema's types: arrays as float lists, sum_of_sines terms as one flat
+    array.
     """
     flat = {}
     for key, value in config.items():
@@ -51,7 +53,11 @@ def scenario_parameters(config: dict, prefix: str = '') -> dict:
 
 
 def scenario_mapping(values: dict) -> dict:
-    """The nested scenario mapping of parameter values by dotted name (None, unset, left out)."""
+    """
+    Return the nested scenario mapping of parameter values by dotted name.
+
+    Values that are None (unset) are left out.
+    """
     nested: dict = {}
     for path, value in values.items():
         if value is None:
@@ -72,8 +78,9 @@ def scenario_mapping(values: dict) -> dict:
 
 def declare_scenario(node):
     """
-    Declare ``scenario`` and every scenario key on
-    ``node``; return the Scenario they describe.
+    Declare ``scenario`` and every scenario key on ``node``.
+
+    Returns the Scenario they describe.
     """
     try:
         source = declare_parameters(node, SCENARIO_PARAMETERS.subset([SOURCE]))[SOURCE]

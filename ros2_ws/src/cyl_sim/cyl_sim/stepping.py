@@ -1,6 +1,8 @@
 """
-The plant's stepping policy, ROS-free: when the plant steps, under which torque, when a state is
-re-sent and when the run ends.
+The plant's stepping policy, ROS-free.
+
+The policy decides when the plant steps, under which torque, when a state is re-sent and when the
+run ends.
 
 - ``lockstep``: an admitted command (it answers the current state's stamp exactly) advances the
   plant one control period at once. A state unanswered for ``resend_period`` s of wall time is to
@@ -33,8 +35,9 @@ _DEFAULTS = PLANT_PARAMETERS.defaults  #: the plant node's parameter defaults
 
 class CommandOutcome(NamedTuple):
     """
-    What offering one command did: whether a new state is
-    to be published, and a refusal's reason.
+    What offering one command did.
+
+    Whether a new state is to be published, and a refusal's reason.
     """
 
     publish: bool
@@ -84,17 +87,18 @@ class PlantStepper:
 
     @property
     def time_ns(self) -> int:
-        """The current state's simulation time [ns]."""
+        """Return the current state's simulation time [ns]."""
         return self.plant.time_ns
 
     def start(self, now: float) -> None:
-        """The initial state is published at wall time ``now`` [s]."""
+        """Record that the initial state is published at wall time ``now`` [s]."""
         self.last_progress = now
 
     def offer(self, now: float, stamp: int, names, effort) -> CommandOutcome:
         """
-        A command answering the state stamped ``stamp``
-        [ns] arrived at wall time ``now`` [s].
+        Offer a command answering the state stamped ``stamp`` [ns].
+
+        The command arrived at wall time ``now`` [s].
         """
         if self.done:
             return CommandOutcome(False, None)
@@ -108,7 +112,11 @@ class PlantStepper:
         return CommandOutcome(False, None)
 
     def on_timer(self, now: float) -> bool:
-        """The wall timer fired at ``now`` [s]; True when a state is to be published (again)."""
+        """
+        Handle the wall timer firing at ``now`` [s].
+
+        Returns True when a state is to be published (again).
+        """
         if self.done:
             return False
         if self.mode == 'lockstep':
@@ -124,8 +132,9 @@ class PlantStepper:
 
     def free_running_torque(self) -> np.ndarray:
         """
-        The newest admitted command, else the held torque, else
-        (too old) the watchdog's safe action.
+        Return the newest admitted command, else the held torque, else the watchdog's safe action.
+
+        The safe action applies once the newest admitted command is too old.
         """
         if self.pending_torque is not None:
             torque, self.pending_torque = self.pending_torque, None
@@ -143,8 +152,10 @@ class PlantStepper:
 
     def advance(self, now: float, torque) -> bool:
         """
-        Apply ``torque`` over one period; True when the new state (or the last, on a failure) is to
-        be published. The command answering the last tick's state ends the run instead.
+        Apply ``torque`` over one period.
+
+        Returns True when the new state (or the last, on a failure) is to be published. The
+        command answering the last tick's state ends the run instead.
         """
         if self.plant.tick >= self.scenario.num_ticks:
             self.done = True

@@ -48,14 +48,19 @@ class SumOfSines:
 
 
 def sinusoid(offset, amplitude, frequency: float = 1.0, phase: float = 0.0) -> SumOfSines:
-    """The paper's kind of reference, q_d = offset + A sin(w t + phi); one-term ``SumOfSines``."""
+    """
+    Return the paper's kind of reference, q_d = offset + A sin(w t + phi).
+
+    It is a one-term ``SumOfSines``.
+    """
     return SumOfSines(offset, [(amplitude, frequency, phase)])
 
 
 class Quintic:
     """
-    Point-to-point quintic from ``start`` to ``goal`` in
-    ``duration`` s, at rest at both ends, then holding.
+    Point-to-point quintic from ``start`` to ``goal`` in ``duration`` s.
+
+    At rest at both ends, then holding.
     """
 
     def __init__(self, start, goal, duration: float, start_time: float = 0.0):
@@ -77,8 +82,9 @@ class Quintic:
 
 def from_config(config: dict):
     """
-    Build a trajectory from a scenario's ``trajectory``
-    mapping (see the scenario YAML files).
+    Build a trajectory from a scenario's ``trajectory`` mapping.
+
+    See the scenario YAML files.
     """
     kind = config.get('type')
     if kind == 'sinusoid':

@@ -1,6 +1,7 @@
 """
-``trajectory``: publishes the desired q_d, dq_d, ddq_d on /desired as
-trajectory_msgs/JointTrajectory.
+``trajectory``: publishes the desired q_d, dq_d, ddq_d on /desired.
+
+The messages are trajectory_msgs/JointTrajectory.
 
 The desired does not depend on the state, so the node publishes it ahead in windows of ``window``
 points, one per control tick. It follows simulation time through its own clock (``use_sim_time``),
@@ -47,8 +48,9 @@ class TrajectoryNode(Node):
 
     def publish_window(self) -> None:
         """
-        Publish the points of ticks next_tick .. next_tick +
-        window - 1 (not past the run's last tick).
+        Publish the points of ticks next_tick .. next_tick + window - 1.
+
+        Points past the run's last tick are not published.
         """
         period_ns, last = self.scenario.period_ns, self.scenario.num_ticks
         ticks = range(self.next_tick, min(self.next_tick + self.settings.window, last + 1))
@@ -64,8 +66,9 @@ class TrajectoryNode(Node):
 
     def publish_due(self) -> None:
         """
-        Publish windows until the published points reach half a
-        window past the current simulation time.
+        Publish windows until the published points run half a window ahead.
+
+        That is, until they reach half a window past the current simulation time.
         """
         tick = self.get_clock().now().nanoseconds // self.scenario.period_ns
         half = self.settings.window // 2
