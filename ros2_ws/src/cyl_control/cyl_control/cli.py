@@ -8,7 +8,8 @@
     cyl replay out/paper/bags/robust --rate 2
 
 Every subcommand has --help. Bad input (unknown controller, scenario key, parameter value) prints
-one line and exits with status 2.
+one line and exits with status 2; a run that fails (the plant leaves its workspace or its state
+becomes non-finite, the graph stalls) prints one line and exits with status 1.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import argparse
 from pathlib import Path
 import sys
 
+from cyl_sim.safety import RunFailed
 from cyl_sim.scenario import ScenarioError
 
 from .controllers import CONTROLLERS
@@ -25,6 +27,7 @@ from .experiments import format_table, PAPER_SERIES, run_spec_offline, RunSpec, 
 
 
 EXIT_USAGE = 2
+EXIT_RUN_FAILED = 1
 
 
 def _parameter(text: str):
@@ -316,6 +319,9 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return COMMANDS[args.command](args)
+    except RunFailed as error:
+        print(f'cyl: run failed: {error}', file=sys.stderr)
+        return EXIT_RUN_FAILED
     except (ScenarioError, ValueError, OSError) as error:
         print(f'cyl: error: {error}', file=sys.stderr)
         return EXIT_USAGE

@@ -116,8 +116,11 @@ class ControllerNode(Node):
                 )
         except ValueError as error:
             return SetParametersResult(successful=False, reason=str(error))
-        if 'handover_time' in changes:  # its range (>= 0) is checked by rclpy from the descriptor
+        # ranges are checked by rclpy from the descriptors before this callback runs
+        if 'handover_time' in changes:
             self.switch.handover_time = changes['handover_time']
+        if 'desired_tolerance' in changes:
+            self.desired.tolerance_ns = round(1e9 * changes['desired_tolerance'])
         if name != self.controller_name or any(key.startswith(name + '.') for key in changes):
             self.switch.switch(built[name])
             self.get_logger().info(f'switching to {name}')

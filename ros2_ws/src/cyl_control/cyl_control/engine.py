@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from cyl_sim.integrator import seconds
-from cyl_sim.safety import CommandGate, SafetyLimits
+from cyl_sim.safety import CommandGate, RunFailed, SafetyLimits
 import numpy as np
 
 from .metrics import compute_metrics
@@ -90,7 +90,9 @@ def run_offline(
     ``progress(k, N)`` is called every 1000 ticks if given.
 
     ``tau`` in the record is the torque the controller commanded; the plant receives it clamped to
-    ``limits``. ``plant``: another integrator of the scenario's plant with ``Plant``'s ``time_ns``,
+    ``limits``. A state that leaves the workspace box of ``limits`` or becomes non-finite ends
+    the run with ``RunFailed``, saying what the plant node says (``cyl_sim.stepping``).
+    ``plant``: another integrator of the scenario's plant with ``Plant``'s ``time_ns``,
     ``q``, ``dq`` and ``step(tau)`` (a reference integrator, say); default
     ``scenario.make_plant()``.
     """
@@ -104,14 +106,18 @@ def run_offline(
     for k in range(count):
         t = seconds(plant.time_ns)
         q, dq = plant.q, plant.dq
+        if k:
+            gate.check_state(t, q, dq)      # the plant node's check after every step
         q_d, dq_d, ddq_d = sample(t)
         tau = compute(t, q, dq, q_d, dq_d, ddq_d)
         times.append(t)
-        rows.extend(
-            (q, dq, q_d, dq_d, ddq_d, tau)
-        )  # arrays only: nothing here for the cyclic GC to scan
+        # arrays only: nothing here for the cyclic GC to scan
+        rows.extend((q, dq, q_d, dq_d, ddq_d, tau))
         if k < count - 1:
-            plant.step(gate.clamp(tau))
+            try:
+                plant.step(gate.clamp(tau))
+            except FloatingPointError as error:
+                raise RunFailed(str(error)) from None
         if progress is not None and k % 1000 == 0:
             progress(k, count - 1)
     stacked = np.array(rows, dtype=float).reshape(count, len(names), 3)

@@ -18,6 +18,7 @@ from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import desired_points, joint_state_arrays
 from cyl_msgs_util.node_support import spin_until
 from cyl_sim.plant_node import PlantNode
+from cyl_sim.safety import RunFailed
 from cyl_sim.scenario_parameters import scenario_parameters
 from cyl_sim.trajectory_node import TrajectoryNode
 import numpy as np
@@ -74,7 +75,7 @@ class Collector(Node):
     def record(self) -> RunRecord:
         missing = [name for name, values in self.arrays.items() if np.isnan(values).any()]
         if missing:
-            raise RuntimeError(f'graph run incomplete: missing samples of {", ".join(missing)}')
+            raise RunFailed(f'graph run incomplete: missing samples of {", ".join(missing)}')
         return RunRecord(
             time=np.arange(len(self.arrays['q'])) * self.period_ns / 1e9, **self.arrays
         )
@@ -127,7 +128,7 @@ def wait_for_discovery(executor, nodes, deadline: float) -> None:
     if not spin_until(
         executor, lambda: not any(unmatched()), deadline - time.monotonic(), period=0.01
     ):
-        raise TimeoutError(
+        raise RunFailed(
             f'graph discovery incomplete: no peer on {", ".join(sorted(set(unmatched())))}'
         )
 
@@ -138,7 +139,8 @@ class Graph:
 
     Use it as a context manager, then ``run()`` (or ``start`` and ``spin_until``).
 
-    ``extra_nodes``: callables ``(context) -> Node`` added to the executor (a recorder, say).
+    ``extra_nodes``: callables ``(context) -> Node`` added to the executor (a recorder, say);
+    ``plant_parameters``: more plant parameters by name (``{'radial_range': [0.2, 0.5]}``, say).
     """
 
     def __init__(
@@ -151,15 +153,20 @@ class Graph:
         domain_id: int | None = None,
         extra_nodes=(),
         collect: bool = True,
+        plant_parameters: dict | None = None,
     ):
         self.scenario, self.controller_name = scenario, controller
         self._settings = {
             'overrides': overrides or {},
-            'mode': mode,
-            'real_time_factor': float(real_time_factor),
             'domain_id': domain_id,
             'extra_nodes': extra_nodes,
             'collect': collect,
+            'plant_parameters': {
+                'mode': mode,
+                'real_time_factor': float(real_time_factor),
+                **(plant_parameters or {}),
+                'autostart': False,
+            },
         }
         self._stack = ExitStack()
 
@@ -173,11 +180,7 @@ class Graph:
         self.plant = PlantNode(
             context=context,
             parameter_overrides=common
-            + [
-                Parameter('mode', value=settings['mode']),
-                Parameter('autostart', value=False),
-                Parameter('real_time_factor', value=settings['real_time_factor']),
-            ],
+            + [Parameter(name, value=v) for name, v in settings['plant_parameters'].items()],
         )
         gains = [
             Parameter(f'{self.controller_name}.{key}', value=value)
@@ -220,15 +223,15 @@ class Graph:
             deadline - time.monotonic(),
             period=0.01,
         ):
-            raise TimeoutError('the controller received no /desired for t = 0')
+            raise RunFailed('the controller received no /desired for t = 0')
         self.plant.start()
 
     def spin_until(self, condition, timeout: float = 600.0) -> None:
-        """Spin until ``condition()`` or the plant finishes; TimeoutError after ``timeout`` s."""
+        """Spin until ``condition()`` or the plant finishes; RunFailed after ``timeout`` s."""
         if not spin_until(
             self.executor, lambda: self.plant.finished.done() or condition(), timeout
         ):
-            raise TimeoutError(
+            raise RunFailed(
                 f'graph run did not finish within {timeout:g} s (tick {self.plant.plant.tick})'
             )
 
@@ -249,11 +252,11 @@ class Graph:
         if not spin_until(
             self.executor, self.plant.finished, timeout, every=report, period=PROGRESS_PERIOD
         ):
-            raise TimeoutError(
+            raise RunFailed(
                 f'graph run did not finish within {timeout:g} s (tick {self.plant.plant.tick})'
             )
         if self.plant.failure:
-            raise RuntimeError(f'plant stopped: {self.plant.failure}')
+            raise RunFailed(f'plant stopped: {self.plant.failure}')
         for _ in range(20):  # deliver the last messages to the collector and the extra nodes
             self.executor.spin_once(timeout_sec=0.01)
         return None if self.collector is None else self.collector.record()

@@ -40,6 +40,10 @@ from .scenario_parameters import declare_scenario
 from .stepping import PlantStepper
 
 
+#: the plant parameters that take effect when set at run time: the schema marks the rest read-only
+RUN_TIME_SETTINGS = tuple(spec.name for spec in PLANT_PARAMETERS if not spec.read_only)
+
+
 class PlantNode(Node):
     """Thin shell around ``cyl_sim.stepping.PlantStepper``: commands in, states and /clock out."""
 
@@ -77,10 +81,18 @@ class PlantNode(Node):
         timer_period = settings.resend_period if lockstep else period / settings.real_time_factor
         self.timer = self.create_timer(timer_period, guarded(self, self.on_timer))
         self.create_timer(1.0, guarded(self, self.report_status))
+        self.add_post_set_parameters_callback(self.on_parameters_set)
         self.get_logger().info(
             f'{settings.mode} plant, scenario {self.scenario.name}: {self.scenario.num_ticks} '
             f'ticks of {period * 1e3:g} ms'
         )
+
+    def on_parameters_set(self, parameters) -> None:
+        """Apply the watchdog settings set at run time (the other parameters are read-only)."""
+        for parameter in parameters:
+            if parameter.name in RUN_TIME_SETTINGS:
+                setattr(self.stepper, parameter.name, parameter.value)
+                self.get_logger().info(f'{parameter.name} set to {parameter.value!r}')
 
     @property
     def plant(self):
@@ -154,9 +166,9 @@ class PlantNode(Node):
 
     def report_watchdog(self) -> None:
         if self.stepper.watchdog_active:
-            action = self.settings.safe_action
+            action = self.stepper.safe_action
             self.get_logger().warning(
-                f'no valid command for {self.settings.command_timeout:g} s: applying {action}'
+                f'no valid command for {self.stepper.command_timeout:g} s: applying {action}'
             )
             self.diagnostics.report(
                 Diagnostics.WARN,

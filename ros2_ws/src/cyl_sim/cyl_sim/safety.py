@@ -51,7 +51,16 @@ class SafetyLimits:
                 )
 
 
-class StateOutOfBounds(RuntimeError):
+class RunFailed(RuntimeError):
+    """
+    A closed-loop run ended before its last tick.
+
+    The one-line message says why: the plant left its workspace, its state became non-finite, or
+    (through the graph) the run stalled. Offline and through the graph alike.
+    """
+
+
+class StateOutOfBounds(RunFailed):
     """
     The plant left its workspace or its state became non-finite.
 
@@ -111,10 +120,14 @@ class CommandGate:
 
     def check_state(self, time_s: float, q, dq) -> None:
         """Raise StateOutOfBounds when the state is non-finite or outside the workspace box."""
+        (r_low, r_high), (z_low, z_high) = self.limits.radial_range, self.limits.vertical_range
+        values = np.concatenate((q, dq)).tolist()
+        if r_low <= values[1] <= r_high and z_low <= values[2] <= z_high and all(
+                map(math.isfinite, values)):
+            return                          # the common case, on floats: about 1 us
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
-            raise StateOutOfBounds(
-                f'non-finite plant state at t = {time_s:.6f} s: q = {list(q)}, dq = {list(dq)}'
-            )
+            raise StateOutOfBounds(f'non-finite plant state at t = {time_s:.6f} s: '
+                                   f'q = {values[:3]}, dq = {values[3:]}')
         for index, (label, (low, high)) in (
             (1, ('radial q2', self.limits.radial_range)),
             (2, ('vertical q3', self.limits.vertical_range)),

@@ -14,6 +14,7 @@ import copy
 from dataclasses import dataclass
 from pathlib import Path
 
+from cyl_msgs_util import bounded_yaml
 from cyl_msgs_util.parameters import package_schema, ParameterError
 import numpy as np
 import yaml
@@ -41,11 +42,14 @@ class ScenarioError(ParameterError):
 
 def _read_yaml(path: Path) -> dict:
     try:
-        data = yaml.safe_load(path.read_text())
+        data = bounded_yaml.read(path)
     except OSError as error:
         raise ScenarioError(f'cannot read scenario file {path}: {error.strerror}') from None
+    except bounded_yaml.YamlLimitError as error:
+        raise ScenarioError(f'scenario file refused: {error}') from None
     except yaml.YAMLError as error:
-        raise ScenarioError(f'scenario file {path} is not valid YAML: {error}') from None
+        reason = ' '.join(str(error).split())  # PyYAML's message spans lines
+        raise ScenarioError(f'scenario file {path} is not valid YAML: {reason}') from None
     if data is None:
         return {}
     if not isinstance(data, dict):

@@ -1,0 +1,116 @@
+"""
+Check that a result is never silently wrong.
+
+Settings take effect or are refused, runs fail alike offline and through the graph, and loudly;
+scenario files are read within limits.
+"""
+import subprocess
+
+from conftest import short, VENV_BIN
+from cyl_control.controller_node import ControllerNode
+from cyl_control.controllers import make_controller
+from cyl_control.engine import run_offline
+from cyl_control.graph import isolated_context, run_graph
+from cyl_sim.plant_node import PlantNode
+from cyl_sim.safety import RunFailed, SafetyLimits
+from cyl_sim.scenario import load_scenario, ScenarioError
+import pytest
+from rclpy.parameter import Parameter
+
+
+@pytest.fixture
+def context(ros_domain):
+    with isolated_context(ros_domain) as ctx:
+        yield ctx
+
+
+def test_plant_applies_watchdog_settings_set_at_run_time_and_refuses_bad_ones(context):
+    node = PlantNode(context=context, parameter_overrides=[
+        Parameter('autostart', value=False), Parameter('mode', value='free_running')])
+    results = node.set_parameters([Parameter('command_timeout', value=0.5),
+                                   Parameter('safe_action', value='gravity')])
+    assert all(result.successful for result in results), [result.reason for result in results]
+    assert node.stepper.command_timeout == 0.5 and node.stepper.safe_action == 'gravity'
+    refused = node.set_parameters([Parameter('safe_action', value='explode')])[0]
+    assert not refused.successful and 'one of' in refused.reason
+    assert node.stepper.safe_action == 'gravity'
+    node.destroy_node()
+
+
+def test_read_only_parameters_refuse_a_set_at_run_time_with_the_reason(context):
+    node = PlantNode(context=context, parameter_overrides=[Parameter('autostart', value=False)])
+    for name, value in (('mode', 'free_running'), ('torque_limit', [1.0, 1.0, 1.0]),
+                        ('duration', 1.0)):
+        result = node.set_parameters([Parameter(name, value=value)])[0]
+        assert not result.successful and 'read-only' in result.reason, (name, result.reason)
+    assert node.stepper.mode == 'lockstep'
+    node.destroy_node()
+
+
+def test_controller_applies_desired_tolerance_set_at_run_time(context):
+    node = ControllerNode('pid', context=context)
+    result = node.set_parameters([Parameter('desired_tolerance', value=0.05)])[0]
+    assert result.successful, result.reason
+    assert node.desired.tolerance_ns == 50_000_000
+    node.destroy_node()
+
+
+def test_yaml_numbers_in_exponent_form_are_numbers(tmp_path):
+    path = tmp_path / 'exp.yaml'
+    path.write_text('control_period: 1e-3\nduration: 2E0\ntrue_mass_scale: 12e-1\n')
+    scenario = load_scenario(path)
+    assert scenario.period_ns == 1_000_000 and scenario.duration == 2.0
+    assert scenario.config['true_mass_scale'] == 1.2
+
+
+@pytest.mark.parametrize('text, refusal', [
+    ('a: &x [1, 2]\nb: *x\n', 'alias'),
+    ('nominal: ' + '{m3: ' * 60 + '1' + '}' * 60 + '\n', 'nested deeper'),
+])
+def test_scenario_files_with_aliases_or_deep_nesting_are_refused_in_one_line(tmp_path, text,
+                                                                             refusal):
+    path = tmp_path / 'bad.yaml'
+    path.write_text(text)
+    with pytest.raises(ScenarioError, match=refusal) as caught:
+        load_scenario(path)
+    assert '\n' not in str(caught.value)
+
+
+def test_scenario_files_that_are_not_small_regular_files_are_refused(tmp_path):
+    big = tmp_path / 'big.yaml'
+    big.write_text('# ' + 'x' * (2 << 20) + '\n')
+    with pytest.raises(ScenarioError, match='larger than'):
+        load_scenario(big)
+    link = tmp_path / 'zero.yaml'
+    link.symlink_to('/dev/zero')
+    with pytest.raises(ScenarioError, match='not a regular file'):
+        load_scenario(link)
+
+
+def test_offline_engine_fails_on_a_non_finite_or_out_of_box_state_as_the_plant_does(paper):
+    far = load_scenario(paper.config | {'initial': {'q': [0.1, 1.0e300, 0.2], 'dq': [0, 0, 0]}})
+    with pytest.raises(RunFailed, match='radial q2'):
+        run_offline(short(far, 0.1), make_controller('pid', far))
+
+
+def test_offline_and_graph_stop_with_the_same_failure(paper, ros_domain):
+    scenario = short(paper, 2.0)
+    limits = SafetyLimits(radial_range=(0.29, 0.31))
+    with pytest.raises(RunFailed) as offline:
+        run_offline(scenario, make_controller('pid', scenario), limits=limits)
+    with pytest.raises(RunFailed) as graph:
+        run_graph(scenario, 'pid', domain_id=ros_domain,
+                  plant_parameters={'radial_range': [0.29, 0.31]})
+    assert str(graph.value) == f'plant stopped: {offline.value}'
+
+
+def test_cli_reports_a_failed_run_in_one_line_with_status_1(tmp_path):
+    path = tmp_path / 'far.yaml'
+    path.write_text('initial: {q: [0.1, 1.0e+300, 0.2]}\n')
+    result = subprocess.run([str(VENV_BIN / 'cyl'), 'run', '--offline', '--controller', 'pid',
+                             '--scenario', str(path), '--duration', '0.1'],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 1, result.stderr
+    *progress, error = result.stderr.strip().splitlines()
+    assert error.startswith('cyl: run failed: radial q2 = 1e+300 m left [-1, 2] m at t = 0.001')
+    assert 'Traceback' not in result.stderr and progress == ['[1/1] pid']
