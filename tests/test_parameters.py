@@ -170,8 +170,7 @@ def test_declared_parameters_refuse_bad_values_at_start_and_at_run_time(ros_doma
         with pytest.raises(ConfigurationError, match='parameter safe_action must be one of '):
             PlantNode(context=context, parameter_overrides=brake)
         plant = PlantNode(context=context)
-        # the node's own default
-        assert plant.settings.command_timeout == 2 * plant.scenario.period
+        assert plant.settings.command_timeout == 0.1 and plant.settings.safe_action == 'hold'
         result = plant.set_parameters(brake)[0]
         assert not result.successful
         assert result.reason.startswith('parameter safe_action must be one of')

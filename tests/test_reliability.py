@@ -15,6 +15,8 @@ from cyl_control.graph import isolated_context
 from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import joint_state_msg, ns_to_time
 from cyl_sim.plant_node import PlantNode
+from cyl_sim.scenario import load_scenario
+from cyl_sim.stepping import hold_torque
 from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import pytest
@@ -169,23 +171,9 @@ def test_watchdog_acts_within_its_timeout_when_the_controller_is_killed_and_trac
                     executor.spin_once(timeout_sec=0.01)
 
             spin_until(lambda: command_subscription.get_publisher_count() > 0)
-            # wide workspace box: the run must survive the outage under zero torque
-            plant = NodeProcess(
-                tmp_path,
-                'cyl_sim',
-                'plant',
-                *args,
-                '-p',
-                'mode:=free_running',
-                '-p',
-                'wait_for_subscribers:=2',
-                '-p',
-                'command_timeout:=0.05',
-                '-p',
-                'radial_range:=[-50.0, 50.0]',
-                '-p',
-                'vertical_range:=[-50.0, 50.0]',
-            )
+            # the default safe action (hold) and workspace box: the run must survive the outage
+            plant = NodeProcess(tmp_path, 'cyl_sim', 'plant', *args, '-p', 'mode:=free_running',
+                                '-p', 'wait_for_subscribers:=2', '-p', 'command_timeout:=0.05')
             processes.append(plant)
             spin_until(lambda: states and stamp_ns(states[-1]) >= 1_500_000_000)
             processes[1].process.send_signal(signal.SIGKILL)
@@ -197,7 +185,7 @@ def test_watchdog_acts_within_its_timeout_when_the_controller_is_killed_and_trac
                     {v.key: v.value for v in status.values}
                     for array in diagnostics
                     for status in array.status
-                    if status.message == 'watchdog: no valid command, zero torque'
+                    if status.message == 'watchdog: no valid command, hold torque'
                     and int({v.key: v.value for v in status.values}['time_ns']) > killed_ns
                 ]
 
@@ -217,16 +205,15 @@ def test_watchdog_acts_within_its_timeout_when_the_controller_is_killed_and_trac
     # the safe torque starts at the first tick past command_timeout (50 ms) after the newest
     # admitted command
     assert 50_000_000 < acted - last_command <= 51_000_000
-    zero_states = [stamp_ns(s) for s in states if stamp_ns(s) > last_command and not any(s.effort)]
-    assert (
-        zero_states[0] == acted + 1_000_000
-    )  # the state after that tick shows the zero torque applied
+    # the state after that tick shows the hold torque applied, about the position at that tick
+    by_stamp = {stamp_ns(s): s for s in states}
+    taken_over = by_stamp[acted]
+    position, velocity = np.array(taken_over.position), np.array(taken_over.velocity)
+    hold = hold_torque(load_scenario('paper').nominal, position, position, velocity)
+    assert np.allclose(by_stamp[acted + 1_000_000].effort, hold, rtol=1e-12, atol=1e-12)
     messages = [status.message for array in diagnostics for status in array.status]
     assert any('commands resumed' in m for m in messages)
-    resumed = sorted(
-        stamp_ns(c) for c in commands if stamp_ns(c) > acted
-    )  # the restarted controller's
-    by_stamp = {stamp_ns(s): s for s in states}
+    resumed = sorted(stamp_ns(c) for c in commands if stamp_ns(c) > acted)  # restarted controller
     final = by_stamp[max(by_stamp)]
     t = stamp_ns(final) / 1e9
     q_d = np.array([0.5 * np.sin(t), 0.4 + 0.1 * np.sin(t), 0.3 + 0.1 * np.sin(t)])

@@ -7,11 +7,12 @@ Exact effects of each input.
 import math
 
 from conftest import short
+from cyl_control.controllers import make_controller
 from cyl_control.desired_buffer import DesiredBuffer
 from cyl_sim.model import gravity_vector
 from cyl_sim.safety import REFUSAL_REASONS, SafetyLimits
 from cyl_sim.scenario import load_scenario
-from cyl_sim.stepping import PlantStepper
+from cyl_sim.stepping import hold_torque, PlantStepper
 from hypothesis import given, settings
 from hypothesis import strategies as st
 import numpy as np
@@ -126,7 +127,7 @@ def test_leaving_the_workspace_fails_the_run_and_publishes_the_last_state():
     assert stepper.plant.tick == tick
 
 
-@pytest.mark.parametrize('safe_action', ['zero', 'gravity'])
+@pytest.mark.parametrize('safe_action', ['hold', 'zero', 'gravity'])
 def test_free_running_applies_the_newest_command_holds_it_then_the_watchdog_acts(safe_action):
     scenario = SHORT_PAPER
     period = scenario.period_ns
@@ -134,17 +135,17 @@ def test_free_running_applies_the_newest_command_holds_it_then_the_watchdog_acts
         scenario, mode='free_running', command_timeout=2 * period / 1e9, safe_action=safe_action
     )
     stepper.start(0.0)
-    assert stepper.offer(0.0, 0, NAMES, [1.0, 2.0, 3.0]) == (
-        False,
-        None,
-    )  # applied at the next timer tick
+    # applied at the next timer tick
+    assert stepper.offer(0.0, 0, NAMES, [1.0, 2.0, 3.0]) == (False, None)
     assert stepper.on_timer(0.001) is True and stepper.applied_torque.tolist() == [1.0, 2.0, 3.0]
     assert stepper.offer(0.0, 0, NAMES, [1.0, 2.0, 3.0]).refusal == 'duplicate'
     for now in (0.002, 0.003):  # held while the state answered (t = 0) is at most 2 periods old
         stepper.on_timer(now)
         assert stepper.applied_torque.tolist() == [1.0, 2.0, 3.0] and not stepper.watchdog_active
+    taken_over = stepper.plant.q, stepper.plant.dq
     stepper.on_timer(0.004)  # at t = 3 periods the command is older than command_timeout
-    safe = gravity_vector(scenario.nominal) if safe_action == 'gravity' else np.zeros(3)
+    safe = {'gravity': gravity_vector(scenario.nominal), 'zero': np.zeros(3),
+            'hold': hold_torque(scenario.nominal, taken_over[0], *taken_over)}[safe_action]
     assert stepper.watchdog_active and np.array_equal(stepper.applied_torque, safe)
     assert stepper.watchdog_since_ns == 3 * period
     assert stepper.offer(0.0, 3 * period, NAMES, [4.0, 5.0, 6.0]).refusal is None
@@ -165,3 +166,24 @@ def test_desired_buffer_exact_then_tolerated_then_none_and_prunes_older_points()
     assert buffer.at(18)[0][0] == 10 and len(buffer) == 2  # 10 is 8 ns older: used
     assert buffer.at(20)[0][0] == 20
     assert buffer.at(31) is None and len(buffer) == 1  # 20 is 11 ns older: not used
+
+
+def test_hold_keeps_the_paper_robot_near_where_its_controller_stopped():
+    """Lose the controller for 9 s of a 10 s paper run: the hold action keeps the robot still."""
+    scenario = load_scenario('paper')
+    stepper = PlantStepper(scenario, mode='free_running', command_timeout=0.05)
+    stepper.start(0.0)
+    controller = make_controller('robust', scenario)
+    for _ in range(1000):              # one second of tracking, then the controller is gone
+        q_d, dq_d, ddq_d = scenario.trajectory.sample(stepper.time_ns / 1e9)
+        torque = controller.compute(stepper.time_ns / 1e9, stepper.plant.q, stepper.plant.dq, q_d,
+                                    dq_d, ddq_d)
+        stepper.offer(0.0, stepper.time_ns, NAMES, torque.tolist())
+        stepper.on_timer(0.0)
+    lost_at = stepper.plant.q
+    while not stepper.done:
+        stepper.on_timer(0.0)
+    assert stepper.failure is None and stepper.watchdog_active
+    assert np.abs(stepper.plant.q - stepper.hold_position).max() < 0.05
+    # the robot moved on under the last command for command_timeout (50 ms at |dq| < 0.5)
+    assert np.abs(stepper.hold_position - lost_at).max() < 0.025

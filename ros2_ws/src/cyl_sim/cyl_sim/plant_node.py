@@ -8,8 +8,8 @@ The manipulator is that of Eq. 1, 30-36. Each /joint_states message is the state
 Parameter ``mode`` chooses the stepping policy (``cyl_sim.stepping``): ``lockstep`` advances one
 period when the command stamped t_k arrives (re-publishing the state every ``resend_period`` s
 until answered, failing after ``lockstep_timeout`` s); ``free_running`` steps on a wall timer at
-``real_time_factor``, holds the last command and applies ``safe_action`` (``zero`` or nominal
-``gravity``) once commands are older than ``command_timeout``.
+``real_time_factor``, holds the last command and applies ``safe_action`` (``hold``, ``zero`` or
+nominal ``gravity``) once commands are older than ``command_timeout``.
 
 The plant is the safety boundary (``cyl_sim.safety``): invalid, stale, future and duplicate
 commands are refused and counted, torques are clamped to ``torque_limit``, and leaving the
@@ -51,9 +51,7 @@ class PlantNode(Node):
         super().__init__('plant', **node_options)
         self.scenario = declare_scenario(self)
         period = self.scenario.period
-        self.settings = settings = declare_settings(
-            self, PLANT_PARAMETERS, command_timeout=2.0 * period
-        )
+        self.settings = settings = declare_settings(self, PLANT_PARAMETERS)
         try:
             limits = SafetyLimits(
                 settings.torque_limit, settings.radial_range, settings.vertical_range

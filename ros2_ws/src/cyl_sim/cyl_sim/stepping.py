@@ -10,8 +10,10 @@ run ends.
 - ``free_running``: the plant advances on every wall-timer tick. It applies the newest admitted
   command (one answering a state at most ``command_timeout`` s of simulation time old) and holds
   the last applied torque when none newer arrived; once the newest admitted command answers a state
-  older than ``command_timeout`` the watchdog applies ``safe_action`` (``zero`` torque or nominal
-  ``gravity`` compensation) until commands return.
+  older than ``command_timeout`` the watchdog applies ``safe_action`` until commands return:
+  ``hold`` (``hold_torque``: the position at which the watchdog took over, held with nominal
+  gravity compensation and a stiff PD on the nominal inertia, as a robot holds on a lost link),
+  ``zero`` torque or nominal ``gravity`` compensation alone.
 
 A step that leaves the workspace box or makes the state non-finite ends the run with a failure; the
 command that answers the last tick's state ends it without one. Wall times are given by the caller
@@ -24,13 +26,27 @@ from typing import NamedTuple
 
 import numpy as np
 
-from .model import gravity_vector
+from .model import gravity_vector, rigid_body_torque
 from .safety import CommandGate, PLANT_PARAMETERS, SafetyLimits, StateOutOfBounds
 
 
 MODES = PLANT_PARAMETERS['mode'].choices
 SAFE_ACTIONS = PLANT_PARAMETERS['safe_action'].choices
 _DEFAULTS = PLANT_PARAMETERS.defaults  #: the plant node's parameter defaults
+HOLD_BANDWIDTH = 20.0  #: natural frequency of the ``hold`` action's PD, critically damped [rad/s]
+
+
+def hold_torque(nominal, q_hold, q, dq) -> np.ndarray:
+    """
+    Return the ``hold`` safe action's torque [N m, N, N] for the state (q, dq).
+
+    tau = M0(q) (w^2 (q_hold - q) - 2 w dq) + G0, w = ``HOLD_BANDWIDTH``: each joint a critically
+    damped spring about ``q_hold`` on the nominal model (Eq. 31, 33); against the paper's
+    disturbances (Eq. 34-36) it holds within a few centimetres.
+    """
+    stiffness, damping = HOLD_BANDWIDTH ** 2, 2.0 * HOLD_BANDWIDTH
+    acceleration = [stiffness * (h - x) - damping * v for h, x, v in zip(q_hold, q, dq)]
+    return np.array(rigid_body_torque(nominal, q, dq, (0.0, 0.0, 0.0), acceleration))
 
 
 class CommandOutcome(NamedTuple):
@@ -58,7 +74,7 @@ class PlantStepper:
         scenario,
         limits: SafetyLimits = SafetyLimits(),
         mode: str = _DEFAULTS['mode'],
-        command_timeout: float = 0.0,
+        command_timeout: float = _DEFAULTS['command_timeout'],
         safe_action: str = _DEFAULTS['safe_action'],
         lockstep_timeout: float = _DEFAULTS['lockstep_timeout'],
         resend_period: float = _DEFAULTS['resend_period'],
@@ -78,9 +94,9 @@ class PlantStepper:
         )  #: torque applied over the period that ended at the current state
         self.pending_torque = None  #: free running: the newest admitted command, not yet applied
         self.watchdog_active = False
-        self.watchdog_since_ns = (
-            None  #: the state time [ns] at which the safe action was last taken up
-        )
+        #: the state time [ns] at which the safe action was last taken up
+        self.watchdog_since_ns = None
+        self.hold_position = None  #: the ``hold`` action's position, taken when the watchdog acts
         self.done = False
         self.failure = None
         self.last_progress = None  #: wall time [s] of the start or of the last step
@@ -143,12 +159,16 @@ class PlantStepper:
         if self.plant.time_ns - (self.gate.last_admitted_stamp or 0) > self.command_timeout * 1e9:
             if not self.watchdog_active:
                 self.watchdog_active, self.watchdog_since_ns = True, self.plant.time_ns
-            return (
-                gravity_vector(self.scenario.nominal)
-                if self.safe_action == 'gravity'
-                else np.zeros(3)
-            )
+                self.hold_position = self.plant.q
+            return self.safe_torque()
         return self.applied_torque
+
+    def safe_torque(self) -> np.ndarray:
+        """Return the torque of ``safe_action`` for the current state."""
+        nominal = self.scenario.nominal
+        if self.safe_action == 'hold':
+            return hold_torque(nominal, self.hold_position, self.plant.q, self.plant.dq)
+        return gravity_vector(nominal) if self.safe_action == 'gravity' else np.zeros(3)
 
     def advance(self, now: float, torque) -> bool:
         """

@@ -31,17 +31,20 @@ plant:
       gt_eq<>: [1.0e-3]
   command_timeout:
     type: double
+    default_value: 0.1
     description: >-
-      free running: simulation time without a valid command before the watchdog applies safe_action [s];
-      default: two control periods
+      free running: simulation time without a valid command before the watchdog applies safe_action [s]
+      (the last command is held until then)
     validation:
       gt_eq<>: [0.0]
   safe_action:
     type: string
-    default_value: zero
-    description: "watchdog action: zero torque or nominal gravity compensation"
+    default_value: hold
+    description: >-
+      watchdog action: hold the position the watchdog took over at (nominal gravity compensation plus a
+      stiff PD on the nominal inertia), zero torque, or nominal gravity compensation alone
     validation:
-      one_of<>: [["zero", "gravity"]]
+      one_of<>: [["hold", "zero", "gravity"]]
   autostart:
     type: bool
     default_value: true
