@@ -74,11 +74,12 @@ def _read_topics(path) -> dict:
     """
     Return {topic: [deserialised messages]} of the bag's three topics.
 
-    A TruncatedBagWarning passes through.
+    Each topic's messages are in the order they were recorded (a repeated stamp's last one is
+    the last received); a TruncatedBagWarning passes through.
     """
     typestore = jazzy_typestore()
     messages = {topic: [] for topic in TOPIC_TYPES}
-    for message in read_bag(path, topics=TOPIC_TYPES):
+    for message in read_bag(path, topics=TOPIC_TYPES, ordered=False):
         _check_types(message)
         messages[message.topic].append(typestore.deserialize_cdr(message.raw, message.type_name))
     return messages

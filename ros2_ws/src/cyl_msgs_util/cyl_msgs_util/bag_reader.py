@@ -105,7 +105,7 @@ def _scan_complete_records(file: Path, topics: set[str] | None) -> list[BagMessa
     return messages
 
 
-def _file_messages(file: Path, topics: set[str] | None) -> Iterator[BagMessage]:
+def _file_messages(file: Path, topics: set[str] | None, ordered: bool) -> Iterator[BagMessage]:
     if not _is_complete(file):
         recovered = _scan_complete_records(file, topics)
         warnings.warn(
@@ -117,19 +117,27 @@ def _file_messages(file: Path, topics: set[str] | None) -> Iterator[BagMessage]:
         return
     with open(file, 'rb') as stream:
         reader = SeekingReader(stream)
-        for schema, channel, message in reader.iter_messages(topics=topics, log_time_order=True):
+        messages = reader.iter_messages(topics=topics, log_time_order=ordered)
+        for schema, channel, message in messages:
             yield BagMessage(channel.topic, _type_name(schema), message.log_time, message.data)
 
 
-def read_bag(path, topics: Iterable[str] | None = None) -> Iterator[BagMessage]:
+def read_bag(path, topics: Iterable[str] | None = None, ordered: bool = True
+             ) -> Iterator[BagMessage]:
     """
     Yield ``(topic, type_name, log_time_ns, raw_bytes)`` of a bag in log-time order.
 
     ``path`` is a bag directory or a single ``.mcap`` file; ``topics`` limits the output to
-    those topic names. A truncated file is recovered with a TruncatedBagWarning.
+    those topic names. A truncated file is recovered with a TruncatedBagWarning. ``ordered``
+    False yields the files' messages as stored (the order they were written in, a recorder's
+    receive order), without the log-time merge: about 2x faster for a reader that needs no order.
     """
     selected = None if topics is None else set(topics)
-    streams = [_file_messages(file, selected) for file in mcap_files(path)]
+    streams = [_file_messages(file, selected, ordered) for file in mcap_files(path)]
+    if not ordered:
+        for stream in streams:
+            yield from stream
+        return
     yield from heapq.merge(*streams, key=lambda message: message.log_time_ns)
 
 
