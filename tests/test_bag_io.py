@@ -172,6 +172,16 @@ def test_own_reader_returns_written_bytes_in_log_time_order(bag, originals):
     assert [tuple(message) for message in read_bag(path, topics=['/clock'])] == only_clock
 
 
+def test_unordered_read_returns_the_messages_as_written(tmp_path, originals):
+    # written out of log-time order: the unordered read keeps the written order, the ordered sorts
+    later = next(i for i, record in enumerate(originals) if record[2] > originals[0][2])
+    swapped = [originals[later], *originals[1:later], originals[0], *originals[later + 1:]]
+    path = _write_bag(tmp_path / 'swapped', swapped, 'zstd')
+    assert [tuple(message) for message in read_bag(path, ordered=False)] == _raw_records(swapped)
+    assert [tuple(message) for message in read_bag(path)] == _raw_records(
+        sorted(swapped, key=lambda record: record[2]))
+
+
 def test_read_messages_deserialises_equal_messages(bag, originals):
     _, path = bag
     decoded = list(read_messages(path))
