@@ -601,7 +601,7 @@ def multiprocess_run(scenario, domain: int, tmp: Path, timeout: float = 300.0) -
             '--params-file',
             str(params),
             '-p',
-            'wait_for_subscribers:=1',
+            'wait_for_subscribers:=2',  # the controller and this observer: it sees every state
         ],
     }
     context = Context()
@@ -677,7 +677,7 @@ def bench_multiprocess(args, results, samples, domains):
             )
     results['graph_rtf_multiprocess'] = median(rtf)
     results['details']['multiprocess'] = {
-        'processes': 'ros2 run cyl_sim plant (-p wait_for_subscribers:=1), cyl_sim trajectory, '
+        'processes': 'ros2 run cyl_sim plant (-p wait_for_subscribers:=2), cyl_sim trajectory, '
                      'cyl_control robust_controller (robust.mode linear); --params-file with '
                      'scenario paper and the duration',
         'timing': 'observer node in the bench process (raw subscription to /joint_states): '

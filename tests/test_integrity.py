@@ -7,6 +7,7 @@ scenario files are read within limits.
 import subprocess
 
 from conftest import short, VENV_BIN
+from cyl_control.cli import main as cli_main
 from cyl_control.controller_node import ControllerNode
 from cyl_control.controllers import make_controller
 from cyl_control.engine import run_offline
@@ -114,3 +115,43 @@ def test_cli_reports_a_failed_run_in_one_line_with_status_1(tmp_path):
     *progress, error = result.stderr.strip().splitlines()
     assert error.startswith('cyl: run failed: radial q2 = 1e+300 m left [-1, 2] m at t = 0.001')
     assert 'Traceback' not in result.stderr and progress == ['[1/1] pid']
+
+
+@pytest.mark.parametrize('argv, need', [
+    (['run', '--offline', '--controller', 'pid', '--duration', '1e9'],
+     'a run of 1000000000001 ticks (1e+09 s)'),
+    (['run', '--controller', 'pid', '--duration', '1e6'], 'a run of 1000000001 ticks (1e+06 s)'),
+    (['paper', '--offline', '--duration', '1e8', '--out', 'never'],
+     'a run of 100000000001 ticks (1e+08 s)'),
+    (['sweep', '--samples', '10000000'], 'a sweep of 10000000 instances'),
+])
+def test_work_beyond_the_memory_budget_is_refused_before_it_starts(
+        argv, need, capsys, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setenv('CYL_MEMORY_BUDGET', '8G')
+    assert cli_main(argv) == 2
+    error = capsys.readouterr().err.strip()
+    assert error.startswith(f'cyl: error: {need} needs about ')
+    assert error.endswith('above the budget of 8 GiB (set CYL_MEMORY_BUDGET to raise it)')
+    assert list(tmp_path.iterdir()) == []          # nothing started, nothing written
+
+
+def test_the_budget_is_the_environment_s_or_half_the_memory_and_workers_are_bounded(
+        monkeypatch, capsys):
+    monkeypatch.setenv('CYL_MEMORY_BUDGET', '1M')
+    assert cli_main(['run', '--offline', '--controller', 'pid', '--duration', '1']) == 2
+    assert 'above the budget of 1 MiB' in capsys.readouterr().err
+    monkeypatch.setenv('CYL_MEMORY_BUDGET', 'lots')
+    assert cli_main(['run', '--offline', '--controller', 'pid', '--duration', '0.01']) == 2
+    refusal = "CYL_MEMORY_BUDGET must be a number of bytes with an optional K, M or G, got 'LOTS'"
+    assert refusal in capsys.readouterr().err
+    monkeypatch.delenv('CYL_MEMORY_BUDGET')
+    assert cli_main(['run', '--offline', '--controller', 'pid', '--duration', '0.01']) == 0
+    capsys.readouterr()
+    assert cli_main(['sweep', '--workers', '300', '--duration', '0.01']) == 2
+    assert 'cyl: error: --workers 300 exceeds the ' in capsys.readouterr().err
+
+
+def test_substeps_beyond_a_thousand_are_refused(paper):
+    with pytest.raises(ScenarioError, match='substeps'):
+        load_scenario(paper.config | {'substeps': 100_000_000})

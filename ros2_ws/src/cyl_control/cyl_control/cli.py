@@ -21,6 +21,7 @@ import sys
 from cyl_sim.safety import RunFailed
 from cyl_sim.scenario import ScenarioError
 
+from . import budget
 from .controllers import CONTROLLERS
 from .controllers.robust import MODES
 from .experiments import format_table, PAPER_SERIES, run_spec_offline, RunSpec, write_metrics
@@ -197,6 +198,8 @@ def _run_rows(specs, args) -> list:
         runner = run_spec_graph
     else:
         runner = run_spec_offline
+    for spec in specs:  # every run is checked before the first starts
+        budget.check_run(spec.build(_scenario_overrides(args))[0], args.offline)
     rows = []
     for index, spec in enumerate(specs, 1):
         print(f'[{index}/{len(specs)}] {spec.name}', file=sys.stderr, flush=True)
@@ -223,7 +226,8 @@ def _paper(args) -> int:
     from .pipeline import paper
 
     specs = list(PAPER_SERIES)
-    specs[0].build(_scenario_overrides(args))  # a bad --duration fails here, before any run
+    for spec in specs:  # a bad --duration or a run beyond the budget fails here, before any run
+        budget.check_run(spec.build(_scenario_overrides(args))[0], args.offline)
     rows = paper(args.out, _scenario_overrides(args), specs, offline=args.offline)
     print(format_table(rows))
     print(
@@ -274,14 +278,17 @@ def _sweep(args) -> int:
     if args.duration is not None:
         scenario = load_scenario(scenario.config | {'duration': args.duration})
     k, c, mode = args.k or [None], args.c or [None], args.mode
+    budget.check_workers(args.workers)
     if args.samples is not None:
         if args.mass_scale:
             raise ValueError('--samples and --mass-scale exclude each other')
+        budget.check_sweep(scenario, args.samples * len(k) * len(c) * len(mode))
         instances = sample(args.samples, args.mass_range, args.seed, k, c, mode)
     else:
         if args.mass_range != [0.8, 1.2]:
             raise ValueError('--mass-range applies to --samples only')
         instances = grid(args.mass_scale or [None], k, c, mode)
+        budget.check_sweep(scenario, len(instances))
     started, reported = time.perf_counter(), [-1]
 
     def progress(done, total):  # first called once the instances are validated

@@ -30,7 +30,7 @@ scenario:
     description: "RK4 sub-steps per control period"
     read_only: true
     validation:
-      gt_eq<>: [1]
+      bounds<>: [1, 1000]
   initial:
     q:
       type: double_array
