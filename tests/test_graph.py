@@ -17,6 +17,7 @@ from cyl_msgs_util.node_support import ConfigurationError
 import numpy as np
 import pytest
 import rclpy
+from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
@@ -133,7 +134,7 @@ def test_executables_exchange_states_and_commands_across_processes(tmp_path, ros
                 )
                 for topic in counts
             ]
-            executor = rclpy.executors.SingleThreadedExecutor(context=context)
+            executor = EventsExecutor(context=context)
             executor.add_node(node)
             deadline = time.monotonic() + 60
             while subscriptions[1].get_publisher_count() == 0:  # the controller process is up
@@ -146,8 +147,12 @@ def test_executables_exchange_states_and_commands_across_processes(tmp_path, ros
             deadline = time.monotonic() + 60
             while plant.process.poll() is None and time.monotonic() < deadline:
                 executor.spin_once(timeout_sec=0.05)
-            for _ in range(20):
-                executor.spin_once(timeout_sec=0.01)
+            # take what is still queued for this observer (it may lag the run)
+            deadline = time.monotonic() + 30
+            while (len(counts[qos.JOINT_STATES]) < 1001 or len(counts[qos.JOINT_COMMANDS]) < 1000
+                   ) and time.monotonic() < deadline:
+                executor.spin_once(timeout_sec=0.05)
+            executor.shutdown()
             node.destroy_node()
         logs = ''.join(process.output() for process in processes.values())
         assert plant.process.poll() == 0, f'{len(counts[qos.JOINT_STATES])} states seen\n{logs}'

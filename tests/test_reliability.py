@@ -21,6 +21,7 @@ from diagnostic_msgs.msg import DiagnosticArray
 import numpy as np
 import pytest
 import rclpy
+from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import JointState
 
@@ -159,7 +160,7 @@ def test_watchdog_acts_within_its_timeout_when_the_controller_is_killed_and_trac
             )
             node.create_subscription(JointState, qos.JOINT_STATES, states.append, qos.CONTROL_QOS)
             node.create_subscription(DiagnosticArray, qos.DIAGNOSTICS, diagnostics.append, 100)
-            executor = rclpy.executors.SingleThreadedExecutor(context=context)
+            executor = EventsExecutor(context=context)
             executor.add_node(node)
 
             def spin_until(condition, timeout=30.0):
@@ -192,8 +193,11 @@ def test_watchdog_acts_within_its_timeout_when_the_controller_is_killed_and_trac
             spin_until(watchdog_reports)
             processes[1] = NodeProcess(tmp_path, 'cyl_control', 'robust_controller', *args)
             spin_until(lambda: plant.process.poll() is not None, timeout=60)
-            for _ in range(50):
+            # take what is still queued for this observer, up to the last state (t = 8 s)
+            spin_until(lambda: stamp_ns(states[-1]) == 8_000_000_000)
+            for _ in range(20):
                 executor.spin_once(timeout_sec=0.01)
+            executor.shutdown()
             node.destroy_node()
         assert plant.process.returncode == 0, plant.output()
     finally:
@@ -201,7 +205,10 @@ def test_watchdog_acts_within_its_timeout_when_the_controller_is_killed_and_trac
             process.stop()
     watchdog = watchdog_reports()[0]
     acted, last_command = int(watchdog['time_ns']), int(watchdog['last_command_ns'])
-    assert last_command == max(stamp_ns(c) for c in commands if stamp_ns(c) <= acted)
+    # the plant's newest admitted command is the controller's last (the kill may cut the delivery
+    # of that last one to the plant or to this observer: then the one before it)
+    observed = max(stamp_ns(c) for c in commands if stamp_ns(c) <= acted)
+    assert abs(observed - last_command) <= 1_000_000
     # the safe torque starts at the first tick past command_timeout (50 ms) after the newest
     # admitted command
     assert 50_000_000 < acted - last_command <= 51_000_000
