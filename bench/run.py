@@ -462,7 +462,7 @@ def graph_run(scenario, domain: int, bag: Path | None = None, compression: str =
         plant.start = timed_start
         record = graph.run(timeout=600)
         wall = (
-            plant.last_progress - marks['start']
+            plant.stepper.last_progress - marks['start']
         )  # last_progress: when the plant published its last state
     return wall, record
 

@@ -121,10 +121,10 @@ class CommandGate:
     def check_state(self, time_s: float, q, dq) -> None:
         """Raise StateOutOfBounds when the state is non-finite or outside the workspace box."""
         (r_low, r_high), (z_low, z_high) = self.limits.radial_range, self.limits.vertical_range
-        values = np.concatenate((q, dq)).tolist()
+        values = [*np.asarray(q, dtype=float).tolist(), *np.asarray(dq, dtype=float).tolist()]
         if r_low <= values[1] <= r_high and z_low <= values[2] <= z_high and all(
                 map(math.isfinite, values)):
-            return                          # the common case, on floats: about 1 us
+            return  # the common case, on floats: about 1 us
         if not (np.all(np.isfinite(q)) and np.all(np.isfinite(dq))):
             raise StateOutOfBounds(f'non-finite plant state at t = {time_s:.6f} s: '
                                    f'q = {values[:3]}, dq = {values[3:]}')
