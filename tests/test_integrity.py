@@ -15,6 +15,7 @@ from cyl_control.graph import isolated_context, run_graph
 from cyl_sim.plant_node import PlantNode
 from cyl_sim.safety import RunFailed, SafetyLimits
 from cyl_sim.scenario import load_scenario, ScenarioError
+import numpy as np
 import pytest
 from rclpy.parameter import Parameter
 
@@ -155,3 +156,18 @@ def test_the_budget_is_the_environment_s_or_half_the_memory_and_workers_are_boun
 def test_substeps_beyond_a_thousand_are_refused(paper):
     with pytest.raises(ScenarioError, match='substeps'):
         load_scenario(paper.config | {'substeps': 100_000_000})
+
+
+class NotANumberController:
+    """A controller whose law went wrong: NaN torques."""
+
+    def reset(self):
+        pass
+
+    def compute(self, t, q, dq, q_d, dq_d, ddq_d):
+        return np.full(3, np.nan)
+
+
+def test_a_non_finite_commanded_torque_fails_the_offline_run(paper):
+    with pytest.raises(RunFailed, match='commanded torque at t = 0.000000 s: tau must be finite'):
+        run_offline(short(paper, 0.1), NotANumberController())

@@ -12,7 +12,6 @@ import os
 
 OFFLINE_BYTES_PER_TICK = 1300  #: run_offline's peak per control tick [bytes]
 GRAPH_BYTES_PER_TICK = 4000  #: a recorded or collected graph run, bag read back [bytes per tick]
-RECORDED_BYTES_PER_TICK = 200  #: batch engine with record=True: six (3,) float signals per tick
 BATCH_BYTES_PER_INSTANCE = 2000  #: the batch engine's streamed instance [bytes]
 BUDGET_VARIABLE = 'CYL_MEMORY_BUDGET'
 _SUFFIXES = {'K': 1 << 10, 'M': 1 << 20, 'G': 1 << 30}
@@ -60,11 +59,9 @@ def check_run(scenario, offline: bool) -> None:
     check(ticks * per_tick, f'a run of {ticks} ticks ({scenario.duration:g} s)')
 
 
-def check_sweep(scenario, instances: int, record: bool = False) -> None:
-    """Check a batch of ``instances`` runs of ``scenario`` (``record``: every tick kept)."""
-    ticks = scenario.num_ticks + 1
-    per_instance = BATCH_BYTES_PER_INSTANCE + (ticks * RECORDED_BYTES_PER_TICK if record else 0)
-    check(instances * per_instance, f'a sweep of {instances} instances')
+def check_sweep(instances: int) -> None:
+    """Check a sweep of ``instances`` runs (the batch engine streams their metrics)."""
+    check(instances * BATCH_BYTES_PER_INSTANCE, f'a sweep of {instances} instances')
 
 
 def check_workers(workers: int) -> None:

@@ -282,13 +282,13 @@ def _sweep(args) -> int:
     if args.samples is not None:
         if args.mass_scale:
             raise ValueError('--samples and --mass-scale exclude each other')
-        budget.check_sweep(scenario, args.samples * len(k) * len(c) * len(mode))
+        budget.check_sweep(args.samples * len(k) * len(c) * len(mode))
         instances = sample(args.samples, args.mass_range, args.seed, k, c, mode)
     else:
         if args.mass_range != [0.8, 1.2]:
             raise ValueError('--mass-range applies to --samples only')
         instances = grid(args.mass_scale or [None], k, c, mode)
-        budget.check_sweep(scenario, len(instances))
+        budget.check_sweep(len(instances))
     started, reported = time.perf_counter(), [-1]
 
     def progress(done, total):  # first called once the instances are validated

@@ -36,7 +36,7 @@ class DesiredBuffer:
         """
         Return (q_d, dq_d, ddq_d) for a state at ``stamp`` [ns], or None.
 
-        Drops the points older than the one used (or than the latest earlier one).
+        Drops the points before the latest one earlier than ``stamp``.
         """
         earlier = []
         for point_stamp in self._points:

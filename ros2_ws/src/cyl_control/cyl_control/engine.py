@@ -118,6 +118,8 @@ def run_offline(
                 plant.step(gate.clamp(tau))
             except FloatingPointError as error:
                 raise RunFailed(str(error)) from None
+            except ValueError as error:  # a non-finite torque, which the plant node refuses
+                raise RunFailed(f'commanded torque at t = {t:.6f} s: {error}') from None
         if progress is not None and k % 1000 == 0:
             progress(k, count - 1)
     stacked = np.array(rows, dtype=float).reshape(count, len(names), 3)

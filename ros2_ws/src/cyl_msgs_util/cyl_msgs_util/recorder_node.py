@@ -170,10 +170,11 @@ class RecorderNode(Node):
         self, topic: str, type_name: str, profile: QoSProfile, offered: OfferedQos
     ) -> None:
         """Add ``topic`` to the bag and subscribe to its serialised messages."""
+        msg_type = message_class(type_name)  # first: a type not installed here adds no channel
         self.writer.add_topic(topic, type_name, offered)
         self.counts[topic] = 0
         self.create_subscription(
-            message_class(type_name),
+            msg_type,
             topic,
             functools.partial(self.on_message, topic),
             receiving_qos(profile),

@@ -12,7 +12,8 @@ run ends.
   the last applied torque when none newer arrived; once the newest admitted command answers a state
   older than ``command_timeout`` the watchdog applies ``safe_action`` until commands return:
   ``hold`` (``hold_torque``: the position at which the watchdog took over, held with nominal
-  gravity compensation and a stiff PD on the nominal inertia, as a robot holds on a lost link),
+  gravity compensation and a critically damped PD on the nominal inertia, as a robot holds on a
+  lost link),
   ``zero`` torque or nominal ``gravity`` compensation alone.
 
 A step that leaves the workspace box or makes the state non-finite ends the run with a failure; the
@@ -81,6 +82,9 @@ class PlantStepper:
     ):
         if mode not in MODES:
             raise ValueError(f'mode must be one of {", ".join(MODES)}, got {mode!r}')
+        if safe_action not in SAFE_ACTIONS:
+            raise ValueError(
+                f'safe_action must be one of {", ".join(SAFE_ACTIONS)}, got {safe_action!r}')
         self.scenario = scenario
         self.plant = scenario.make_plant()
         self.gate = CommandGate(limits)

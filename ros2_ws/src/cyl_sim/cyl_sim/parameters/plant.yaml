@@ -42,7 +42,8 @@ plant:
     default_value: hold
     description: >-
       watchdog action: hold the position the watchdog took over at (nominal gravity compensation plus a
-      stiff PD on the nominal inertia), zero torque, or nominal gravity compensation alone
+      critically damped 20 rad/s PD on the nominal inertia), zero torque, or nominal gravity compensation
+      alone
     validation:
       one_of<>: [["hold", "zero", "gravity"]]
   autostart:
