@@ -4,6 +4,7 @@ Check that a result is never silently wrong.
 Settings take effect or are refused, runs fail alike offline and through the graph, and loudly;
 scenario files are read within limits.
 """
+import os
 import subprocess
 
 from conftest import short, VENV_BIN
@@ -171,3 +172,21 @@ class NotANumberController:
 def test_a_non_finite_commanded_torque_fails_the_offline_run(paper):
     with pytest.raises(RunFailed, match='commanded torque at t = 0.000000 s: tau must be finite'):
         run_offline(short(paper, 0.1), NotANumberController())
+
+
+@pytest.mark.parametrize('entry', ['node executable', 'replay'])
+def test_every_entry_point_keeps_discovery_on_this_host_unless_told_otherwise(
+        entry, monkeypatch, tmp_path):
+    from cyl_msgs_util.node_support import run_node
+    from cyl_msgs_util.player_node import replay
+
+    monkeypatch.delenv('ROS_AUTOMATIC_DISCOVERY_RANGE', raising=False)
+    if entry == 'node executable':
+        assert run_node(PlantNode, ['--help']) == 0
+    else:
+        with pytest.raises(ValueError):     # no bag there: refused, after the default is set
+            replay(tmp_path / 'no_bag')
+    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')
+    assert run_node(PlantNode, ['--help']) == 0
+    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'

@@ -16,7 +16,7 @@ import time
 
 from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import desired_points, joint_state_arrays
-from cyl_msgs_util.node_support import spin_until
+from cyl_msgs_util.node_support import keep_discovery_on_this_host, spin_until
 from cyl_sim.plant_node import PlantNode
 from cyl_sim.safety import RunFailed
 from cyl_sim.scenario_parameters import scenario_parameters
@@ -88,7 +88,7 @@ def isolated_context(domain_id: int | None = None):
 
     ``domain_id`` defaults to ROS_DOMAIN_ID or 0.
     """
-    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    keep_discovery_on_this_host()
     context = Context()
     if domain_id is None:
         domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0'))

@@ -12,6 +12,7 @@ import array
 import contextlib
 import functools
 import math
+import os
 import sys
 import tempfile
 import time
@@ -237,6 +238,16 @@ def end(finished: Future, status: int = 0) -> None:
         finished.set_result(status)
 
 
+def keep_discovery_on_this_host() -> None:
+    """
+    Set ``ROS_AUTOMATIC_DISCOVERY_RANGE`` to ``LOCALHOST`` unless it is set already.
+
+    Every entry point (node executables, the graph runner, replay) calls it before initialising
+    rclpy, so a run never talks to another machine's graph unless asked to.
+    """
+    os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+
 def run_node(node_class, args=None) -> int:
     """
     Run a node executable (its ``main``): init, build, spin on an EventsExecutor.
@@ -247,6 +258,7 @@ def run_node(node_class, args=None) -> int:
     ``-h`` / ``--help`` (before ``--ros-args``) prints the node's description and parameters
     instead.
     """
+    keep_discovery_on_this_host()
     argv = sys.argv[1:] if args is None else list(args)
     if {'-h', '--help'} & set(argv[: argv.index('--ros-args')] if '--ros-args' in argv else argv):
         try:

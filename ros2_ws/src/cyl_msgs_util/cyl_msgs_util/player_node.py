@@ -21,6 +21,7 @@ from cyl_msgs_util.node_support import (
     ConfigurationError,
     declare_settings,
     end,
+    keep_discovery_on_this_host,
     run_node,
     spin_until,
 )
@@ -146,6 +147,7 @@ def replay(bag, rate: float = 1.0, topics=None, context: Context | None = None) 
     """
     owned = context is None
     if owned:
+        keep_discovery_on_this_host()
         context = Context()
         rclpy.init(context=context)
     overrides = [Parameter('bag', value=str(bag)), Parameter('rate', value=float(rate))]
