@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import ClassVar
 
 from cyl_sim.integrator import seconds
-from cyl_sim.safety import CommandGate, RunFailed, SafetyLimits
+from cyl_sim.safety import CommandGate, SafetyLimits
 import numpy as np
 
 from .metrics import compute_metrics
@@ -103,23 +103,16 @@ def run_offline(
     names = RunRecord.SIGNALS
     rows, times = [], []
     sample, compute = scenario.trajectory.sample, controller.compute
+    q, dq = plant.q, plant.dq
     for k in range(count):
         t = seconds(plant.time_ns)
-        q, dq = plant.q, plant.dq
-        if k:
-            gate.check_state(t, q, dq)      # the plant node's check after every step
         q_d, dq_d, ddq_d = sample(t)
         tau = compute(t, q, dq, q_d, dq_d, ddq_d)
         times.append(t)
         # arrays only: nothing here for the cyclic GC to scan
         rows.extend((q, dq, q_d, dq_d, ddq_d, tau))
         if k < count - 1:
-            try:
-                plant.step(gate.clamp(tau))
-            except FloatingPointError as error:
-                raise RunFailed(str(error)) from None
-            except ValueError as error:  # a non-finite torque, which the plant node refuses
-                raise RunFailed(f'commanded torque at t = {t:.6f} s: {error}') from None
+            q, dq = gate.step(plant, gate.clamp(tau))  # the plant node's step and checks
         if progress is not None and k % 1000 == 0:
             progress(k, count - 1)
     stacked = np.array(rows, dtype=float).reshape(count, len(names), 3)

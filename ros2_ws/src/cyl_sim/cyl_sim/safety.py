@@ -118,6 +118,25 @@ class CommandGate:
             return 'future'
         return None
 
+    def step(self, plant, torque):
+        """
+        Step ``plant`` (a ``cyl_sim.integrator.Plant``) one period under ``torque``, then check it.
+
+        Return the new (q, dq). RunFailed for a non-finite torque or state; StateOutOfBounds (a
+        RunFailed, raised after the step) when the state leaves the workspace box. The plant node's
+        stepper and the offline engine both step through here, so they fail alike.
+        """
+        try:
+            plant.step(torque)
+        except FloatingPointError as error:
+            raise RunFailed(str(error)) from None
+        except ValueError as error:  # a non-finite torque, which the plant node never admits
+            raise RunFailed(
+                f'commanded torque at t = {plant.time_ns / 1e9:.6f} s: {error}') from None
+        q, dq = plant.q, plant.dq
+        self.check_state(plant.time_ns / 1e9, q, dq)
+        return q, dq
+
     def check_state(self, time_s: float, q, dq) -> None:
         """Raise StateOutOfBounds when the state is non-finite or outside the workspace box."""
         (r_low, r_high), (z_low, z_high) = self.limits.radial_range, self.limits.vertical_range

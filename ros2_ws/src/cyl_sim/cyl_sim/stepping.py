@@ -28,7 +28,7 @@ from typing import NamedTuple
 import numpy as np
 
 from .model import gravity_vector, rigid_body_torque
-from .safety import CommandGate, PLANT_PARAMETERS, SafetyLimits, StateOutOfBounds
+from .safety import CommandGate, PLANT_PARAMETERS, RunFailed, SafetyLimits
 
 
 MODES = PLANT_PARAMETERS['mode'].choices
@@ -184,14 +184,14 @@ class PlantStepper:
         if self.plant.tick >= self.scenario.num_ticks:
             self.done = True
             return False
+        before = self.plant.tick
         try:
-            self.plant.step(torque)
-            self.applied_torque = torque
-            self.gate.check_state(self.plant.time_ns / 1e9, self.plant.q, self.plant.dq)
-        except (FloatingPointError, StateOutOfBounds) as error:
+            self.gate.step(self.plant, torque)
+            self.last_progress = now
+        except RunFailed as error:
             self.fail(str(error))
-            return True
-        self.last_progress = now
+        if self.plant.tick > before:  # stepped, even when the state it reached ends the run
+            self.applied_torque = torque
         return True
 
     def fail(self, failure: str) -> None:
