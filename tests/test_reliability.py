@@ -176,7 +176,11 @@ def test_watchdog_acts_within_its_timeout_when_the_controller_is_killed_and_trac
             plant = NodeProcess(tmp_path, 'cyl_sim', 'plant', *args, '-p', 'mode:=free_running',
                                 '-p', 'wait_for_subscribers:=2', '-p', 'command_timeout:=0.05')
             processes.append(plant)
-            spin_until(lambda: states and stamp_ns(states[-1]) >= 1_500_000_000)
+            # kill once past 1.5 s while the controller answers: one that waited for a late
+            # /desired window has tripped the watchdog already (seen once), and the kill must
+            # start an outage of its own
+            spin_until(lambda: states and stamp_ns(states[-1]) >= 1_500_000_000 and commands
+                       and stamp_ns(commands[-1]) >= stamp_ns(states[-1]) - 10_000_000)
             processes[1].process.send_signal(signal.SIGKILL)
             processes[1].process.wait()
             killed_ns = stamp_ns(states[-1])
