@@ -64,8 +64,10 @@ def excited():
 
 # Domains 1-101 keep Fast DDS's ports (7400 + 250 d + ...) below Linux's ephemeral range; each test
 # of a session takes the next one, from a random start, so no two tests of a run (or a killed one's
-# leftovers) meet.
-DOMAINS = itertools.count(random.Random().randrange(101))
+# leftovers) meet. CYL_TEST_DOMAINS=FIRST-LAST narrows the range, so that test sessions run at once
+# (one per checkout) keep apart.
+FIRST_DOMAIN, LAST_DOMAIN = map(int, os.environ.get('CYL_TEST_DOMAINS', '1-101').split('-'))
+DOMAINS = itertools.count(random.Random().randrange(LAST_DOMAIN - FIRST_DOMAIN + 1))
 
 
 @pytest.fixture
@@ -75,7 +77,7 @@ def ros_domain(monkeypatch):
 
     The domain is also exported for subprocesses.
     """
-    domain = 1 + next(DOMAINS) % 101
+    domain = FIRST_DOMAIN + next(DOMAINS) % (LAST_DOMAIN - FIRST_DOMAIN + 1)
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     return domain
