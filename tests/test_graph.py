@@ -140,9 +140,9 @@ def test_executables_exchange_states_and_commands_across_processes(tmp_path, ros
             while subscriptions[1].get_publisher_count() == 0:  # the controller process is up
                 assert time.monotonic() < deadline, processes['robust_controller'].output()
                 executor.spin_once(timeout_sec=0.05)
-            # the plant starts once the controller and this observer listen to it
+            # the plant starts once the controller, the trajectory and this observer listen to it
             plant = processes['plant'] = NodeProcess(
-                tmp_path, 'cyl_sim', 'plant', *args, '-p', 'wait_for_subscribers:=2'
+                tmp_path, 'cyl_sim', 'plant', *args, '-p', 'wait_for_subscribers:=3'
             )
             deadline = time.monotonic() + 60
             while plant.process.poll() is None and time.monotonic() < deadline:

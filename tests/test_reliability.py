@@ -9,7 +9,7 @@ import signal
 import subprocess
 import time
 
-from conftest import NodeProcess, VENV_BIN
+from conftest import NodeProcess, VENV_BIN, wire_cdr
 from cyl_control.controller_node import ControllerNode
 from cyl_control.graph import isolated_context
 from cyl_msgs_util import qos
@@ -46,9 +46,10 @@ def plant_node(context, **parameters):
 
 
 def command(stamp_ns, effort, names=NAMES):
+    """Return a serialized command, as the plant's raw subscription receives it."""
     msg = JointState(name=list(names), effort=[float(v) for v in effort])
     msg.header.stamp = ns_to_time(stamp_ns)
-    return msg
+    return wire_cdr(msg)
 
 
 def test_leaving_the_workspace_ends_the_run_with_the_last_state(context):

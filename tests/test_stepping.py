@@ -47,14 +47,19 @@ def test_fuzzed_commands_step_exactly_when_valid_and_keep_the_state_finite(batch
             'future': now + period,
             'previous': now - period,
         }[when]
-        before = stepper.plant.tick
+        before, ended = stepper.plant.tick, stepper.done
         publish, refusal = stepper.offer(1.0, stamp, names, effort)
+        if ended:  # a run that ended takes nothing more
+            assert (publish, refusal) == (False, None) and stepper.plant.tick == before
+            continue
         valid = (
             when == 'current'
             and sorted(names) == NAMES
             and len(effort) == 3
             and all(math.isfinite(v) for v in effort)
         )
+        # a well-formed answer to the state just stepped from, with other efforts, ends the run
+        assert (refusal == 'conflicting') == (stepper.done and not valid)
         assert np.isfinite(stepper.plant.q).all() and np.isfinite(stepper.plant.dq).all()
         assert stepper.plant.tick == before + (1 if valid and not stepper.done else 0)
         assert (refusal is None) == valid and publish == (valid and not stepper.done)
@@ -75,9 +80,21 @@ def test_each_refusal_reason_is_counted_and_reordered_names_are_mapped():
         assert stepper.gate.refused[reason] == 1 and stepper.plant.tick == 0
     assert stepper.offer(0.0, 0, ['joint3', 'joint2', 'joint1'], [3.0, 2.0, 1.0]) == (True, None)
     assert stepper.plant.tick == 1 and stepper.applied_torque.tolist() == [1.0, 2.0, 3.0]
-    assert stepper.offer(0.0, 0, NAMES, [3.0, 2.0, 1.0]).refusal == 'duplicate'
+    assert stepper.offer(0.0, 0, NAMES, [1.0, 2.0, 3.0]).refusal == 'duplicate'  # a re-answer
     assert stepper.offer(0.0, -period, NAMES, [3.0, 2.0, 1.0]).refusal == 'stale'
-    assert stepper.plant.tick == 1
+    assert stepper.offer(period, period, NAMES, [1, 2, 3], run_id='other').refusal == 'foreign_run'
+    assert stepper.plant.tick == 1 and not stepper.done
+
+
+def test_a_second_controller_of_the_run_ends_it_and_another_run_is_refused():
+    stepper = PlantStepper(SHORT_PAPER, run_id='run-a')
+    assert stepper.offer(0.0, 0, NAMES, [1.0, 2.0, 3.0]).refusal == 'foreign_run'  # run id ''
+    assert stepper.offer(0.0, 0, NAMES, [1.0, 2.0, 3.0], run_id='run-b').refusal == 'foreign_run'
+    assert stepper.offer(0.0, 0, NAMES, [1.0, 2.0, 3.0], run_id='run-a') == (True, None)
+    assert stepper.offer(0.0, 0, NAMES, [1.0, 2.0, 3.5], run_id='run-a').refusal == 'conflicting'
+    assert stepper.done and stepper.plant.tick == 1
+    assert stepper.failure.startswith("two controllers answer run 'run-a'")
+    assert dict(stepper.gate.refused) == {'foreign_run': 2, 'conflicting': 1}
 
 
 def test_torque_is_clamped_and_saturation_counted():

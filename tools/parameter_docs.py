@@ -13,6 +13,7 @@ import sys
 
 from cyl_control.controller_node import CONTROLLER_NODE_PARAMETERS
 from cyl_control.controllers import CONTROLLERS
+from cyl_msgs_util.node_support import RUN_PARAMETERS
 from cyl_msgs_util.player_node import PLAYER_PARAMETERS
 from cyl_msgs_util.recorder_node import RECORDER_PARAMETERS
 from cyl_sim.safety import PLANT_PARAMETERS
@@ -118,6 +119,7 @@ def readme_tables() -> str:
             'are declared when it is the one in effect)',
             scenario,
         ),
+        ('Every node of a run: plant, trajectory, controllers, recorder', table(RUN_PARAMETERS)),
         ('`plant`', table(PLANT_PARAMETERS)),
         ('`trajectory`', table(TRAJECTORY_PARAMETERS)),
         ('Controller nodes', table(CONTROLLER_NODE_PARAMETERS)),

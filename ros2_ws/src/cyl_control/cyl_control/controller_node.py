@@ -10,6 +10,9 @@ Each executable (``robust_controller``, ``pid_controller``, ``fopid_controller``
 range. Setting ``controller`` or a gain of the active controller at run time hands over to the new
 controller bumplessly (``cyl_control.switching``); an invalid value is refused with the reason.
 
+The node takes states and desired only of its run (``run_id``, their header.frame_id; a state of
+another run is refused from its header, before it is deserialised) and stamps its commands with
+it; what it refused is counted and reported on /diagnostics at WARN once a second of wall time.
 A state is answered with the desired for its stamp from /desired, or the latest earlier desired
 when it is at most ``desired_tolerance`` s older; otherwise the state waits for its desired and a
 diagnostic says so. A repeated state (the plant re-publishing) gets the same command again without
@@ -19,15 +22,20 @@ diagnostic; no exception escapes a callback.
 
 from __future__ import annotations
 
+from collections import Counter
+
 from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import desired_points, joint_state_arrays, joint_state_msg
+from cyl_msgs_util.interface import header_of
 from cyl_msgs_util.node_support import (
     ConfigurationError,
     declare_parameters,
+    declare_run_id,
     declare_settings,
     Diagnostics,
     guarded,
     on_sim_time,
+    publishers_of,
     run_node,
 )
 from cyl_msgs_util.parameters import package_schema
@@ -35,8 +43,10 @@ from cyl_sim.integrator import seconds
 from cyl_sim.scenario_parameters import declare_scenario
 import numpy as np
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
@@ -56,6 +66,9 @@ class ControllerNode(Node):
         self.scenario = declare_scenario(self)
         self.settings = declare_settings(self, CONTROLLER_NODE_PARAMETERS, controller=controller)
         self.controller_name = self.settings.controller
+        self.run_id = declare_run_id(self)
+        self.refused = Counter()  #: messages refused, by topic (another run's, or malformed)
+        self.reported_refusals = 0
         self.desired = DesiredBuffer(round(1e9 * self.settings.desired_tolerance))
         for name, cls in CONTROLLERS.items():
             declare_parameters(self, cls.schema, prefix=name)  # no default: derived, left unset
@@ -68,12 +81,19 @@ class ControllerNode(Node):
         self.pending_state = None
         self.last_answer = None  # (stamp, command message)
         self.publisher = self.create_publisher(JointState, qos.JOINT_COMMANDS, qos.CONTROL_QOS)
-        self.diagnostics = Diagnostics(self)
+        self.diagnostics = Diagnostics(self, self.run_id)
         self.create_subscription(
-            JointState, qos.JOINT_STATES, guarded(self, self.on_state), qos.CONTROL_QOS
+            JointState,
+            qos.JOINT_STATES,
+            guarded(self, self.on_serialized_state),
+            qos.CONTROL_QOS,
+            raw=True,
         )
         self.create_subscription(
             JointTrajectory, qos.DESIRED, guarded(self, self.on_desired), qos.DESIRED_QOS
+        )
+        self.create_timer(
+            1.0, guarded(self, self.report_refusals), clock=Clock(clock_type=ClockType.STEADY_TIME)
         )
         self.add_on_set_parameters_callback(self.on_set_parameters)
 
@@ -128,12 +148,47 @@ class ControllerNode(Node):
         return SetParametersResult(successful=True)
 
     def on_desired(self, msg: JointTrajectory) -> None:
+        if msg.header.frame_id != self.run_id:
+            self.refused[qos.DESIRED] += 1
+            return
         for stamp, q_d, dq_d, ddq_d in desired_points(msg):
             self.desired.add(stamp, q_d, dq_d, ddq_d)
         if self.pending_state is not None:
             self.on_state(self.pending_state)
 
+    def on_serialized_state(self, data: bytes) -> None:
+        """Answer a serialized /joint_states message of this run; refuse (count) any other."""
+        try:
+            _, run_id = header_of(data)
+            msg = deserialize_message(data, JointState) if run_id == self.run_id else None
+        except (ValueError, RuntimeError):  # bytes that are no JointState
+            msg = None
+        if msg is None:
+            self.refused[qos.JOINT_STATES] += 1
+            return
+        self.on_state(msg)
+
+    def report_refusals(self) -> None:
+        """Publish a WARN diagnostic naming the publishers when messages were refused lately."""
+        total = sum(self.refused.values())
+        if total > self.reported_refusals:
+            publishers = {
+                topic: publishers_of(self, topic) for topic in (qos.JOINT_STATES, qos.DESIRED)
+            }
+            message = (
+                f'refused {total - self.reported_refusals} messages of another run or malformed '
+                f'(run_id {self.run_id!r}); publishers: {publishers}'
+            )
+            self.get_logger().warning(message)
+            self.diagnostics.report(
+                Diagnostics.WARN,
+                message,
+                **{f'refused {topic}': count for topic, count in self.refused.items()},
+            )
+        self.reported_refusals = total
+
     def on_state(self, msg: JointState) -> None:
+        """Answer a state of this run with a command (or wait for its desired)."""
         try:
             stamp, q, dq, _ = joint_state_arrays(msg)
         except ValueError as error:
@@ -159,7 +214,7 @@ class ControllerNode(Node):
             )
         self.pending_state = None
         command = joint_state_msg(
-            stamp, effort=self.switch.compute(seconds(stamp), q, dq, *desired)
+            stamp, effort=self.switch.compute(seconds(stamp), q, dq, *desired), run_id=self.run_id
         )
         self.last_answer = (stamp, command)
         self.publisher.publish(command)

@@ -3,19 +3,22 @@ Graph runner: plant, trajectory and controller nodes composed in one process on 
 
 ``run_graph`` runs a scenario to its end in lockstep (by default) and returns the same
 ``RunRecord`` as the offline engine, assembled by a collector node from /joint_states, /desired and
-/joint_commands. Each run has its own rclpy context; the DDS domain is ``ROS_DOMAIN_ID`` (default
-0) and discovery is kept on this host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless set
-otherwise).
+/joint_commands. Each run has its own rclpy context and its own ``run_id`` (random unless given),
+so runs sharing a DDS domain do not take each other's messages; the domain is ``ROS_DOMAIN_ID``
+(default 0) and discovery is kept on this host (``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` unless
+set otherwise).
 """
 
 from __future__ import annotations
 
 from contextlib import contextmanager, ExitStack
 import os
+import secrets
 import time
 
 from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import desired_points, joint_state_arrays
+from cyl_msgs_util.interface import header_of
 from cyl_msgs_util.node_support import keep_discovery_on_this_host, spin_until
 from cyl_sim.plant_node import PlantNode
 from cyl_sim.safety import RunFailed
@@ -27,6 +30,7 @@ from rclpy.context import Context
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
@@ -35,19 +39,38 @@ from .engine import RunRecord
 
 
 class Collector(Node):
-    """Gathers every tick's state, desired and command into arrays indexed by tick."""
+    """
+    Gathers every tick's state, desired and command of run ``run_id`` into arrays by tick.
 
-    def __init__(self, scenario, **node_options):
+    Messages of another run are told from their header and never deserialised.
+    """
+
+    def __init__(self, scenario, run_id: str = '', **node_options):
         super().__init__('collector', **node_options)
+        self.run_id = run_id
         self.period_ns = scenario.period_ns
         count = scenario.num_ticks + 1
         self.arrays = {
             name: np.full((count, 3), np.nan)
             for name in RunRecord.SIGNALS
         }
-        self.create_subscription(JointState, qos.JOINT_STATES, self.on_state, qos.CONTROL_QOS)
-        self.create_subscription(JointState, qos.JOINT_COMMANDS, self.on_command, qos.CONTROL_QOS)
-        self.create_subscription(JointTrajectory, qos.DESIRED, self.on_desired, qos.DESIRED_QOS)
+        for topic, msg_type, handler, profile in (
+            (qos.JOINT_STATES, JointState, self.on_state, qos.CONTROL_QOS),
+            (qos.JOINT_COMMANDS, JointState, self.on_command, qos.CONTROL_QOS),
+            (qos.DESIRED, JointTrajectory, self.on_desired, qos.DESIRED_QOS),
+        ):
+            self.create_subscription(
+                msg_type, topic, self.of_this_run(msg_type, handler), profile, raw=True
+            )
+
+    def of_this_run(self, msg_type, handler):
+        """Return a raw-message callback that hands this run's messages, deserialised, on."""
+
+        def take(data: bytes) -> None:
+            if header_of(data)[1] == self.run_id:
+                handler(deserialize_message(data, msg_type))
+
+        return take
 
     def _tick(self, stamp: int):
         tick = stamp // self.period_ns
@@ -139,8 +162,9 @@ class Graph:
 
     Use it as a context manager, then ``run()`` (or ``start`` and ``spin_until``).
 
-    ``extra_nodes``: callables ``(context) -> Node`` added to the executor (a recorder, say);
-    ``plant_parameters``: more plant parameters by name (``{'radial_range': [0.2, 0.5]}``, say).
+    ``extra_nodes``: callables ``(context, run_id) -> Node`` added to the executor (a recorder,
+    say); ``plant_parameters``: more plant parameters by name (``{'radial_range': [0.2, 0.5]}``,
+    say); ``run_id``: the run's id (``run_id``, random by default).
     """
 
     def __init__(
@@ -154,8 +178,10 @@ class Graph:
         extra_nodes=(),
         collect: bool = True,
         plant_parameters: dict | None = None,
+        run_id: str | None = None,
     ):
         self.scenario, self.controller_name = scenario, controller
+        self.run_id = secrets.token_hex(8) if run_id is None else run_id
         self._settings = {
             'overrides': overrides or {},
             'domain_id': domain_id,
@@ -176,7 +202,7 @@ class Graph:
         common = [
             Parameter(name, value=value)  # every scenario key, over the paper's
             for name, value in scenario_parameters(self.scenario.config).items()
-        ]
+        ] + [Parameter('run_id', value=self.run_id)]
         self.plant = PlantNode(
             context=context,
             parameter_overrides=common
@@ -190,11 +216,13 @@ class Graph:
             self.controller_name, context=context, parameter_overrides=common + gains
         )
         self.trajectory = TrajectoryNode(context=context, parameter_overrides=common)
-        self.collector = Collector(self.scenario, context=context) if settings['collect'] else None
+        self.collector = (
+            Collector(self.scenario, self.run_id, context=context) if settings['collect'] else None
+        )
         self.nodes = [
             node for node in (self.plant, self.trajectory, self.controller, self.collector) if node
         ]
-        self.nodes += [factory(context) for factory in settings['extra_nodes']]
+        self.nodes += [factory(context, self.run_id) for factory in settings['extra_nodes']]
         self.executor = EventsExecutor(context=context)
         for node in self.nodes:
             self.executor.add_node(node)

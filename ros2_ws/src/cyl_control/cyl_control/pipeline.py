@@ -25,16 +25,17 @@ from .report import paper_figures, write_report
 
 def recorder_factory(bag: Path, compression: str = 'zstd', custom_data: dict | None = None):
     """
-    Return an ``extra_nodes`` entry for ``Graph``: a recorder writing ``bag``.
+    Return an ``extra_nodes`` entry for ``Graph``: a recorder of the graph's run writing ``bag``.
 
     The recorder writes ``custom_data`` into the bag's metadata.
     """
     pairs = [f'{key}={value}' for key, value in (custom_data or {}).items()] or ['']
 
-    def make(context):
+    def make(context, run_id: str):
         return RecorderNode(
             context=context,
             parameter_overrides=[
+                Parameter('run_id', value=run_id),
                 Parameter('output', value=str(bag)),
                 Parameter('compression', value=compression),
                 Parameter('custom_data', value=pairs),

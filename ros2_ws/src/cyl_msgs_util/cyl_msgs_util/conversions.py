@@ -29,14 +29,17 @@ def clock_msg(ns: int) -> Clock:
     return Clock(clock=ns_to_time(ns))
 
 
-def joint_state_msg(ns: int, position=(), velocity=(), effort=()) -> JointState:
+def joint_state_msg(
+    ns: int, position=(), velocity=(), effort=(), run_id: str = ''
+) -> JointState:
     """
-    Return a JointState for joint1..3 stamped ``ns``.
+    Return a JointState for joint1..3 stamped ``ns``, of run ``run_id`` (its header.frame_id).
 
     Empty fields stay empty (a command carries effort only).
     """
     msg = JointState()
     msg.header.stamp = ns_to_time(ns)
+    msg.header.frame_id = run_id
     msg.name = list(JOINT_NAMES)
     msg.position = [float(v) for v in position]
     msg.velocity = [float(v) for v in velocity]
@@ -71,14 +74,17 @@ def joint_state_arrays(msg: JointState):
     )
 
 
-def desired_window_msg(start_ns: int, period_ns: int, samples) -> JointTrajectory:
+def desired_window_msg(
+    start_ns: int, period_ns: int, samples, run_id: str = ''
+) -> JointTrajectory:
     """
     Return a JointTrajectory stamped ``start_ns`` with one point per control tick.
 
-    The points come from ``samples`` [(q_d, dq_d, ddq_d)].
+    The points come from ``samples`` [(q_d, dq_d, ddq_d)]; header.frame_id is ``run_id``.
     """
     msg = JointTrajectory()
     msg.header.stamp = ns_to_time(start_ns)
+    msg.header.frame_id = run_id
     msg.joint_names = list(JOINT_NAMES)
     points = []
     for i, (q_d, dq_d, ddq_d) in enumerate(samples):

@@ -6,6 +6,8 @@ Importable where rclpy is not (offline analysis); ``qos`` and ``conversions`` bu
 
 from __future__ import annotations
 
+import struct
+
 
 #: The joints, in the order of every per-joint array of the workbench: q1 base rotation [rad], q2
 #: radial extension [m], q3 vertical stroke [m].
@@ -49,3 +51,22 @@ def stamp_to_ns(stamp) -> int:
     Anything with sec and nanosec converts.
     """
     return stamp.sec * NS_PER_S + stamp.nanosec
+
+
+def header_of(cdr: bytes) -> tuple[int, str]:
+    """
+    Return (stamp [ns], frame_id) of a serialized message that begins with a std_msgs/Header.
+
+    ``cdr`` is the CDR payload as a raw subscription receives it (a 4-byte encapsulation header,
+    then the message). Raises ValueError for bytes too short or not CDR. The workbench's states,
+    commands and desired carry the run's ``run_id`` as frame_id, so a run's messages are told from
+    another's without deserialising.
+    """
+    if len(cdr) < 16 or cdr[0] != 0 or cdr[1] not in (0, 1):
+        raise ValueError('not a CDR message with a header')
+    order = '<' if cdr[1] == 1 else '>'
+    sec, nanosec, length = struct.unpack_from(order + 'iII', cdr, 4)
+    if length == 0 or 16 + length > len(cdr):
+        raise ValueError('header.frame_id runs past the message')
+    frame_id = cdr[16:15 + length].decode('utf-8', errors='replace')
+    return sec * NS_PER_S + nanosec, frame_id

@@ -18,7 +18,12 @@ import tempfile
 import time
 
 from cyl_msgs_util import qos
-from cyl_msgs_util.parameters import ParameterError, ParameterSchema, ParameterSpec
+from cyl_msgs_util.parameters import (
+    package_schema,
+    ParameterError,
+    ParameterSchema,
+    ParameterSpec,
+)
 from rcl_interfaces.msg import (
     FloatingPointRange,
     IntegerRange,
@@ -47,6 +52,9 @@ ROS_TYPES = {
         'string_array',
     )
 }
+
+
+RUN_PARAMETERS = package_schema('cyl_msgs_util', 'run')
 
 
 class ConfigurationError(ParameterError):
@@ -127,6 +135,25 @@ def declare_parameters(node, schema: ParameterSchema, prefix: str = '', defaults
 def declare_settings(node, schema: ParameterSchema, prefix: str = '', **defaults):
     """``declare_parameters`` (``defaults`` by keyword); the schema's frozen value object."""
     return schema.frozen(declare_parameters(node, schema, prefix, defaults))
+
+
+def declare_run_id(node) -> str:
+    """Declare ``run_id`` (``parameters/run.yaml``) on ``node``; return its value."""
+    return declare_settings(node, RUN_PARAMETERS).run_id
+
+
+def publishers_of(node, topic: str) -> str:
+    """
+    Name the nodes publishing on ``topic``, as the graph shows them now.
+
+    For messages that tell a run's failure or refusals: ``/pid_controller, /spoofer (2)``.
+    """
+    counts = {}
+    for info in node.get_publishers_info_by_topic(topic):
+        name = f'{info.node_namespace.rstrip("/")}/{info.node_name}'
+        counts[name] = counts.get(name, 0) + 1
+    named = [name if count == 1 else f'{name} ({count})' for name, count in sorted(counts.items())]
+    return ', '.join(named) or 'none'
 
 
 def _ros_value(value):
@@ -293,15 +320,16 @@ class Diagnostics:
     """
     Publisher of one DiagnosticStatus named after the node on /diagnostics.
 
-    The status goes out as a diagnostic_msgs/DiagnosticArray.
+    The status goes out as a diagnostic_msgs/DiagnosticArray whose header.frame_id is the run's id.
     """
 
     OK, WARN, ERROR, STALE = (bytes([level]) for level in range(4))
 
-    def __init__(self, node):
+    def __init__(self, node, run_id: str = ''):
         from diagnostic_msgs.msg import DiagnosticArray
 
         self._node = node
+        self.run_id = run_id  #: the header.frame_id of every report
         self._array_type = DiagnosticArray
         self.publisher = node.create_publisher(DiagnosticArray, qos.DIAGNOSTICS, 10)
 
@@ -317,6 +345,7 @@ class Diagnostics:
         )
         array = self._array_type(status=[status])
         array.header.stamp = self._node.get_clock().now().to_msg()
+        array.header.frame_id = self.run_id
         self.publisher.publish(array)
 
 

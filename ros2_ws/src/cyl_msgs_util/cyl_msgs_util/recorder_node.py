@@ -15,7 +15,10 @@ What lands in the bag:
   topic, so a replay that follows log time (``player_node``, ``ros2 bag play``) republishes the
   run's simulation time with its original wall timing.
 
-The workbench topics have fixed types and the QoS of ``cyl_msgs_util.qos``; any other topic is
+Of the workbench topics whose messages have a header (states, commands, desired) only those of the
+recorder's run (``run_id``, their header.frame_id) are recorded; another run's are counted in
+``foreign`` and left out, so a bag never mixes two runs. The workbench topics have fixed types and
+the QoS of ``cyl_msgs_util.qos``; any other topic is
 subscribed once a publisher has appeared on it (graph polled every ``DISCOVERY_PERIOD`` s), with
 rosbag2's QoS rule.
 """
@@ -29,7 +32,14 @@ import time
 from cyl_msgs_util import qos
 from cyl_msgs_util.bag_reader import message_class
 from cyl_msgs_util.bag_writer import BagWriter, DEFAULT_CHUNK_SIZE, OfferedQos
-from cyl_msgs_util.node_support import ConfigurationError, declare_settings, end, run_node
+from cyl_msgs_util.interface import header_of
+from cyl_msgs_util.node_support import (
+    ConfigurationError,
+    declare_run_id,
+    declare_settings,
+    end,
+    run_node,
+)
 from cyl_msgs_util.parameters import package_schema
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -45,6 +55,8 @@ WORKBENCH_TOPICS = {
     qos.CLOCK: ('rosgraph_msgs/msg/Clock', qos.CLOCK_QOS),
 }
 DEFAULT_TOPICS = list(WORKBENCH_TOPICS)
+#: the workbench topics whose messages carry their run's id as header.frame_id
+RUN_TOPICS = frozenset({qos.JOINT_STATES, qos.DESIRED, qos.JOINT_COMMANDS})
 #: QoS for any other topic; reliability and durability are then adapted to the publishers
 #: (``adapted_qos``).
 OTHER_TOPIC_QOS = QoSProfile(
@@ -109,9 +121,9 @@ class RecorderNode(Node):
     """
     Thin shell around ``bag_writer.BagWriter``: one raw subscription per topic, one bag per node.
 
-    ``counts`` holds the messages written per topic. ``destroy_node`` (or ``close``) finalises the
-    bag. A write error (disk full) is logged and ends the node: ``finished`` completes with
-    ``EXIT_WRITE_ERROR``.
+    ``counts`` holds the messages written per topic, ``foreign`` those of another run left out.
+    ``destroy_node`` (or ``close``) finalises the bag. A write error (disk full) is logged and ends
+    the node: ``finished`` completes with ``EXIT_WRITE_ERROR``.
     """
 
     def __init__(self, **node_options):
@@ -124,6 +136,7 @@ class RecorderNode(Node):
             chunk_size=DEFAULT_CHUNK_SIZE,
         )
         self.output = settings.output
+        self.run_id = declare_run_id(self)
         try:
             custom_data = dict(pair.split('=', 1) for pair in settings.custom_data if pair)
         except ValueError:
@@ -147,6 +160,7 @@ class RecorderNode(Node):
                 f'{error.strerror or error}'
             ) from None
         self.counts: dict[str, int] = {}
+        self.foreign: dict[str, int] = {}
         self.closed = False
         self.finished = Future()  #: completes when recording ends (result: the exit status)
         self.undiscovered = [topic for topic in topics if topic not in WORKBENCH_TOPICS]
@@ -213,6 +227,9 @@ class RecorderNode(Node):
     def on_message(self, topic: str, serialized: bytes) -> None:
         if self.finished.done():
             return
+        if topic in RUN_TOPICS and not self.of_this_run(serialized):
+            self.foreign[topic] = self.foreign.get(topic, 0) + 1
+            return
         try:
             # time.time_ns() reads CLOCK_REALTIME, rcl's RCL_SYSTEM_TIME: what rosbag2 logs without
             # --use-sim-time. (Jazzy rclpy's EventsExecutor fails with SystemError on callbacks
@@ -222,6 +239,13 @@ class RecorderNode(Node):
             self.fail(f'cannot write bag {self.output}: {error}; recording stopped')
             return
         self.counts[topic] += 1
+
+    def of_this_run(self, serialized: bytes) -> bool:
+        """Return whether a serialized workbench message carries this recorder's run id."""
+        try:
+            return header_of(serialized)[1] == self.run_id
+        except ValueError:
+            return False
 
     def fail(self, reason: str) -> None:
         """
@@ -250,6 +274,10 @@ class RecorderNode(Node):
         self.get_logger().info(
             f'recorded {sum(self.counts.values())} messages to {self.output}: '
             + ', '.join(f'{topic} {count}' for topic, count in self.counts.items())
+            + ''.join(
+                f'; left out {count} {topic} messages of another run'
+                for topic, count in self.foreign.items()
+            )
         )
 
     def destroy_node(self):

@@ -11,10 +11,13 @@ until answered, failing after ``lockstep_timeout`` s); ``free_running`` steps on
 ``real_time_factor``, holds the last command and applies ``safe_action`` (``hold``, ``zero`` or
 nominal ``gravity``) once commands are older than ``command_timeout``.
 
-The plant is the safety boundary (``cyl_sim.safety``): invalid, stale, future and duplicate
-commands are refused and counted, torques are clamped to ``torque_limit``, and leaving the
+Every message the plant publishes carries ``run_id`` as header.frame_id, and only commands of that
+run are taken: a command of another run is refused from its header, before it is deserialised, so
+a flood of them costs little. The plant is the safety boundary (``cyl_sim.safety``): foreign,
+invalid, stale, future and duplicate commands are refused and counted, a conflicting one (a second
+controller of the run) ends the run, torques are clamped to ``torque_limit``, and leaving the
 workspace box or a non-finite state ends the run with an error after publishing the last state.
-Status and counters go to /diagnostics once a second.
+Status and counters go to /diagnostics once a second, at WARN while commands are being refused.
 """
 
 from __future__ import annotations
@@ -22,15 +25,19 @@ from __future__ import annotations
 import time
 
 from cyl_msgs_util import qos
-from cyl_msgs_util.conversions import clock_msg, joint_state_msg, stamp_to_ns
+from cyl_msgs_util.conversions import clock_msg, joint_state_msg
+from cyl_msgs_util.interface import header_of
 from cyl_msgs_util.node_support import (
     ConfigurationError,
+    declare_run_id,
     declare_settings,
     Diagnostics,
     guarded,
+    publishers_of,
     run_node,
 )
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from rclpy.task import Future
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -52,6 +59,7 @@ class PlantNode(Node):
         self.scenario = declare_scenario(self)
         period = self.scenario.period
         self.settings = settings = declare_settings(self, PLANT_PARAMETERS)
+        self.run_id = declare_run_id(self)
         try:
             limits = SafetyLimits(
                 settings.torque_limit, settings.radial_range, settings.vertical_range
@@ -66,14 +74,21 @@ class PlantNode(Node):
             settings.safe_action,
             settings.lockstep_timeout,
             settings.resend_period,
+            self.run_id,
         )
         self.started = False
         self.finished = Future()  #: completes when the run ends (result: the exit status)
         self.state_publisher = self.create_publisher(JointState, qos.JOINT_STATES, qos.CONTROL_QOS)
         self.clock_publisher = self.create_publisher(Clock, qos.CLOCK, qos.CLOCK_QOS)
-        self.diagnostics = Diagnostics(self)
+        self.diagnostics = Diagnostics(self, self.run_id)
+        self.reported_refusals = 0  #: commands refused up to the last status report
+        self.next_refusal_log = 0.0  #: monotonic time [s] before which no refusal is logged
         self.create_subscription(
-            JointState, qos.JOINT_COMMANDS, guarded(self, self.on_command), qos.CONTROL_QOS
+            JointState,
+            qos.JOINT_COMMANDS,
+            guarded(self, self.on_command),
+            qos.CONTROL_QOS,
+            raw=True,
         )
         lockstep = settings.mode == 'lockstep'
         timer_period = settings.resend_period if lockstep else period / settings.real_time_factor
@@ -82,7 +97,7 @@ class PlantNode(Node):
         self.add_post_set_parameters_callback(self.on_parameters_set)
         self.get_logger().info(
             f'{settings.mode} plant, scenario {self.scenario.name}: {self.scenario.num_ticks} '
-            f'ticks of {period * 1e3:g} ms'
+            f'ticks of {period * 1e3:g} ms, run_id {self.run_id!r}'
         )
 
     def on_parameters_set(self, parameters) -> None:
@@ -126,18 +141,27 @@ class PlantNode(Node):
         stamp = self.plant.time_ns
         self.clock_publisher.publish(clock_msg(stamp))
         self.state_publisher.publish(
-            joint_state_msg(stamp, self.plant.q, self.plant.dq, self.stepper.applied_torque)
+            joint_state_msg(
+                stamp, self.plant.q, self.plant.dq, self.stepper.applied_torque, self.run_id
+            )
         )
 
-    def on_command(self, msg: JointState) -> None:
+    def on_command(self, data: bytes) -> None:
+        """Offer a serialized /joint_commands message; one of another run is not deserialised."""
         watchdog = self.stepper.watchdog_active
+        try:
+            stamp, run_id = header_of(data)
+            msg = deserialize_message(data, JointState) if run_id == self.run_id else JointState()
+        except (ValueError, RuntimeError):  # bytes that are no JointState
+            self.stepper.gate.refused['malformed'] += 1
+            return
         publish, refusal = self.stepper.offer(
-            time.monotonic(), stamp_to_ns(msg.header.stamp), msg.name, msg.effort
+            time.monotonic(), stamp, msg.name, msg.effort, run_id
         )
-        if refusal is not None:
+        if refusal is not None and time.monotonic() >= self.next_refusal_log:
+            self.next_refusal_log = time.monotonic() + 1.0  # a flood is logged once a second
             self.get_logger().warning(
-                f'command refused ({refusal}); refused so far: {dict(self.stepper.gate.refused)}',
-                throttle_duration_sec=1.0,
+                f'command refused ({refusal}); refused so far: {dict(self.stepper.gate.refused)}'
             )
         self.react(publish, watchdog)
 
@@ -182,13 +206,21 @@ class PlantNode(Node):
 
     def report_status(self) -> None:
         gate = self.stepper.gate
+        refused = sum(gate.refused.values())
         level, message = (
             (Diagnostics.ERROR, self.failure)
             if self.failure
             else (Diagnostics.WARN, 'watchdog active')
             if self.stepper.watchdog_active
+            else (
+                Diagnostics.WARN,
+                f'{refused - self.reported_refusals} commands refused; publishers on '
+                f'{qos.JOINT_COMMANDS}: {publishers_of(self, qos.JOINT_COMMANDS)}',
+            )
+            if refused > self.reported_refusals
             else (Diagnostics.OK, 'ok')
         )
+        self.reported_refusals = refused
         self.diagnostics.report(
             level,
             message,
@@ -204,6 +236,10 @@ class PlantNode(Node):
         if self.failure is None:
             self.get_logger().info(f'run complete at t = {self.plant.time_ns / 1e9:g} s')
             return
+        if self.stepper.gate.refused:
+            self.stepper.failure += (
+                f'; publishers on {qos.JOINT_COMMANDS}: {publishers_of(self, qos.JOINT_COMMANDS)}'
+            )
         self.get_logger().error(self.failure)
         self.report_status()
 

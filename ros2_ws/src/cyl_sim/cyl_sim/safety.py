@@ -1,12 +1,13 @@
 """
 The plant's safety boundary, ROS-free: command admission, torque limits, state bounds.
 
-A command is admitted only if it answers the state the plant is waiting on (or, with a ``max_age``,
-a state at most that much older and newer than the last admitted command), names joint1..3 (in any
-order), has three finite efforts and was not admitted before; everything else is refused and
-counted by reason. Admitted torques are clamped to the per-joint limits (counted as saturations).
-The state must stay inside the workspace box (radial q2 in [r_min, r_max], vertical q3 in [z_min,
-z_max]) and finite.
+A command is admitted only if it belongs to the plant's run (its run id), answers the state the
+plant is waiting on (or, with a ``max_age``, a state at most that much older and newer than the
+last admitted command), names joint1..3 (in any order), has three finite efforts and was not
+admitted before; everything else is refused and counted by reason. A second command of the run for
+the last admitted stamp with other efforts is ``conflicting``: two controllers answer the run.
+Admitted torques are clamped to the per-joint limits (counted as saturations). The state must stay
+inside the workspace box (radial q2 in [r_min, r_max], vertical q3 in [z_min, z_max]) and finite.
 """
 
 from __future__ import annotations
@@ -20,7 +21,17 @@ from cyl_msgs_util.parameters import package_schema
 import numpy as np
 
 
-REFUSAL_REASONS = ('non_finite', 'wrong_length', 'unknown_joints', 'stale', 'future', 'duplicate')
+REFUSAL_REASONS = (
+    'foreign_run',
+    'non_finite',
+    'wrong_length',
+    'unknown_joints',
+    'stale',
+    'future',
+    'duplicate',
+    'conflicting',
+    'malformed',
+)
 PLANT_PARAMETERS = package_schema('cyl_sim', 'plant')  #: the plant's schema: limits' defaults
 
 
@@ -71,26 +82,35 @@ class StateOutOfBounds(RunFailed):
 class CommandGate:
     """Admits, refuses (with a counted reason) and clamps torque commands."""
 
-    def __init__(self, limits: SafetyLimits):
+    def __init__(self, limits: SafetyLimits, run_id: str = ''):
         self.limits = limits
+        self.run_id = run_id  #: the run whose commands are admitted
         self._limit = np.asarray(limits.torque_limit, dtype=float)
         self.refused = Counter()
         self.saturated = 0
         self.last_admitted_stamp = None
+        self._last_admitted_effort = None  # joint1..3 order, as commanded (before clamping)
 
-    def admit(self, expected_stamp: int, stamp: int, names, effort, max_age: int = 0):
+    def admit(
+        self, expected_stamp: int, stamp: int, names, effort, max_age: int = 0, run_id: str = ''
+    ):
         """
         Return (clamped torque, None) if the command is admissible, else (None, reason).
 
         Admissibility is judged against the state at ``expected_stamp`` [ns], accepting stamps
-        down to ``max_age`` ns older.
+        down to ``max_age`` ns older; ``run_id`` is the command's (its header.frame_id).
         """
-        reason = self._refusal(expected_stamp, stamp, list(names), effort, max_age)
+        if run_id != self.run_id:
+            self.refused['foreign_run'] += 1
+            return None, 'foreign_run'
+        names = list(names)
+        reason = self._refusal(expected_stamp, stamp, names, effort, max_age)
         if reason is not None:
             self.refused[reason] += 1
             return None, reason
-        self.last_admitted_stamp = stamp
-        return self.clamp(np.asarray(effort, dtype=float)[joint_order(names)]), None
+        ordered = np.asarray(effort, dtype=float)[joint_order(names)]
+        self.last_admitted_stamp, self._last_admitted_effort = stamp, ordered.tolist()
+        return self.clamp(ordered), None
 
     def clamp(self, torque: np.ndarray) -> np.ndarray:
         """``torque`` limited to the per-joint bounds; a clamped command counts as a saturation."""
@@ -109,7 +129,8 @@ class CommandGate:
         if not all(math.isfinite(v) for v in effort):
             return 'non_finite'
         if stamp == self.last_admitted_stamp:
-            return 'duplicate'
+            ordered = [effort[i] for i in joint_order(names)]
+            return 'duplicate' if ordered == self._last_admitted_effort else 'conflicting'
         if stamp < expected_stamp - max_age or (
             self.last_admitted_stamp is not None and stamp < self.last_admitted_stamp
         ):

@@ -16,8 +16,10 @@ run ends.
   lost link),
   ``zero`` torque or nominal ``gravity`` compensation alone.
 
-A step that leaves the workspace box or makes the state non-finite ends the run with a failure; the
-command that answers the last tick's state ends it without one. Wall times are given by the caller
+A step that leaves the workspace box or makes the state non-finite ends the run with a failure, and
+so does a command that conflicts with the one admitted for the same state (a second controller of
+the run); the command that answers the last tick's state ends it without one. Commands of another
+run are refused (``cyl_sim.safety``). Wall times are given by the caller
 (seconds of a monotonic clock), so the policy is tested without a clock or ROS.
 """
 
@@ -79,6 +81,7 @@ class PlantStepper:
         safe_action: str = _DEFAULTS['safe_action'],
         lockstep_timeout: float = _DEFAULTS['lockstep_timeout'],
         resend_period: float = _DEFAULTS['resend_period'],
+        run_id: str = '',
     ):
         if mode not in MODES:
             raise ValueError(f'mode must be one of {", ".join(MODES)}, got {mode!r}')
@@ -87,7 +90,7 @@ class PlantStepper:
                 f'safe_action must be one of {", ".join(SAFE_ACTIONS)}, got {safe_action!r}')
         self.scenario = scenario
         self.plant = scenario.make_plant()
-        self.gate = CommandGate(limits)
+        self.gate = CommandGate(limits, run_id)
         self.mode = mode
         self.command_timeout = command_timeout
         self.safe_action = safe_action
@@ -114,16 +117,24 @@ class PlantStepper:
         """Record that the initial state is published at wall time ``now`` [s]."""
         self.last_progress = now
 
-    def offer(self, now: float, stamp: int, names, effort) -> CommandOutcome:
+    def offer(self, now: float, stamp: int, names, effort, run_id: str = '') -> CommandOutcome:
         """
-        Offer a command answering the state stamped ``stamp`` [ns].
+        Offer a command of run ``run_id`` answering the state stamped ``stamp`` [ns].
 
-        The command arrived at wall time ``now`` [s].
+        The command arrived at wall time ``now`` [s]. A ``conflicting`` one (another controller
+        answers this run) ends the run with a failure.
         """
         if self.done:
             return CommandOutcome(False, None)
         max_age = 0 if self.mode == 'lockstep' else round(self.command_timeout * 1e9)
-        torque, reason = self.gate.admit(self.plant.time_ns, stamp, names, effort, max_age)
+        torque, reason = self.gate.admit(
+            self.plant.time_ns, stamp, names, effort, max_age, run_id
+        )
+        if reason == 'conflicting':
+            self.fail(
+                f'two controllers answer run {run_id!r}: the commands for the state at '
+                f't = {stamp / 1e9:g} s differ (give each run its own run_id)'
+            )
         if reason is not None:
             return CommandOutcome(False, reason)
         if self.mode == 'lockstep':
@@ -142,9 +153,13 @@ class PlantStepper:
         if self.mode == 'lockstep':
             waited = now - self.last_progress
             if waited > self.lockstep_timeout:
+                refused = ', '.join(
+                    f'{count} {reason}' for reason, count in sorted(self.gate.refused.items())
+                )
                 self.fail(
                     f'no command answered the state at t = {self.plant.time_ns / 1e9:g} s within '
-                    f'{self.lockstep_timeout:g} s (lockstep_timeout)'
+                    f'{self.lockstep_timeout:g} s (lockstep_timeout); commands refused in the '
+                    f'run: {refused or "none"}'
                 )
                 return False
             return waited >= self.resend_period

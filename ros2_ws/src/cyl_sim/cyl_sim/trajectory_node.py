@@ -1,24 +1,27 @@
 """
 ``trajectory``: publishes the desired q_d, dq_d, ddq_d on /desired.
 
-The messages are trajectory_msgs/JointTrajectory.
+The messages are trajectory_msgs/JointTrajectory, stamped with the run's ``run_id`` as
+header.frame_id.
 
 The desired does not depend on the state, so the node publishes it ahead in windows of ``window``
-points, one per control tick. It follows simulation time through its own clock (``use_sim_time``),
-checked every ``poll_period`` s of wall time, and publishes the next window once simulation time
-has passed the middle of the last one, so a controller never waits for it (at 1 kHz, half a
-1000-point window is 0.5 s of simulation time).
+points, one per control tick. It follows its run's simulation time through the stamps of the run's
+/joint_states (read from the header, never deserialised; states of another run are ignored, so a
+second run's clock cannot move it), and publishes the next window once simulation time has passed
+the middle of the last one, so a controller never waits for it (at 1 kHz, half a 1000-point
+window is 0.5 s of simulation time).
 """
 
 from __future__ import annotations
 
 from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import desired_window_msg
-from cyl_msgs_util.node_support import declare_settings, end, guarded, on_sim_time, run_node
+from cyl_msgs_util.interface import header_of
+from cyl_msgs_util.node_support import declare_run_id, declare_settings, end, guarded, run_node
 from cyl_msgs_util.parameters import package_schema
-from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.task import Future
+from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from .integrator import seconds
@@ -32,18 +35,20 @@ class TrajectoryNode(Node):
     """Thin shell around the scenario's trajectory generator."""
 
     def __init__(self, **node_options):
-        super().__init__('trajectory', **on_sim_time(node_options))
+        super().__init__('trajectory', **node_options)
         self.scenario = declare_scenario(self)
         self.settings = declare_settings(self, TRAJECTORY_PARAMETERS)
+        self.run_id = declare_run_id(self)
         self.publisher = self.create_publisher(JointTrajectory, qos.DESIRED, qos.DESIRED_QOS)
         self.next_tick = 0
         self.finished = Future()  #: completes once the run's last point is published and due
         self.publish_window()
-        # a wall-clock timer: a simulation-time timer would not fire before /clock arrives
-        self.create_timer(
-            self.settings.poll_period,
-            guarded(self, self.publish_due),
-            clock=Clock(clock_type=ClockType.STEADY_TIME),
+        self.create_subscription(
+            JointState,
+            qos.JOINT_STATES,
+            guarded(self, self.on_serialized_state),
+            qos.CONTROL_QOS,
+            raw=True,
         )
 
     def publish_window(self) -> None:
@@ -60,17 +65,26 @@ class TrajectoryNode(Node):
                 self.next_tick * period_ns,
                 period_ns,
                 [sample(seconds(k * period_ns)) for k in ticks],
+                self.run_id,
             )
         )
         self.next_tick = ticks.stop
 
-    def publish_due(self) -> None:
-        """
-        Publish windows until the published points run half a window ahead.
+    def on_serialized_state(self, data: bytes) -> None:
+        """Follow a serialized /joint_states message of this run: publish what is due."""
+        try:
+            stamp, run_id = header_of(data)
+        except ValueError:
+            return
+        if run_id == self.run_id:
+            self.publish_due(stamp // self.scenario.period_ns)
 
-        That is, until they reach half a window past the current simulation time.
+    def publish_due(self, tick: int) -> None:
         """
-        tick = self.get_clock().now().nanoseconds // self.scenario.period_ns
+        Publish windows until the published points run half a window past ``tick``.
+
+        The run has reached ``tick`` (its state there was published).
+        """
         half = self.settings.window // 2
         while self.next_tick <= self.scenario.num_ticks and tick >= self.next_tick - half:
             self.publish_window()

@@ -7,10 +7,3 @@ trajectory:
     read_only: true
     validation:
       bounds<>: [1, 100000]
-  poll_period:
-    type: double
-    default_value: 0.005
-    description: "wall time between checks of simulation time [s]"
-    read_only: true
-    validation:
-      bounds<>: [1.0e-4, 1.0]
