@@ -34,7 +34,6 @@ import platform
 import random
 import signal
 import statistics
-import struct
 import subprocess
 import sys
 import tempfile
@@ -538,16 +537,6 @@ def bench_graph(args, results, samples, domains):
 # multiprocess
 
 
-def _stamp_ns(serialized: bytes) -> int:
-    """
-    Return the header.stamp [ns] of a CDR-serialised JointState.
-
-    The payload is a 4-byte encapsulation header, then int32 sec, uint32 nsec.
-    """
-    sec, nanosec = struct.unpack_from('<iI', serialized, 4)
-    return sec * 1_000_000_000 + nanosec
-
-
 def multiprocess_run(scenario, domain: int, tmp: Path, timeout: float = 300.0) -> dict:
     """
     Execute one lockstep run as three ``ros2 run`` processes.
@@ -555,6 +544,7 @@ def multiprocess_run(scenario, domain: int, tmp: Path, timeout: float = 300.0) -
     An observer here takes the receive time of each state.
     """
     from cyl_msgs_util import qos
+    from cyl_msgs_util.interface import header_of
     import rclpy
     from rclpy.context import Context
     from rclpy.experimental.events_executor import EventsExecutor
@@ -601,7 +591,7 @@ def multiprocess_run(scenario, domain: int, tmp: Path, timeout: float = 300.0) -
             '--params-file',
             str(params),
             '-p',
-            'wait_for_subscribers:=2',  # the controller and this observer: it sees every state
+            'wait_for_subscribers:=3',  # controller, trajectory, this observer: sees every state
         ],
     }
     context = Context()
@@ -612,7 +602,7 @@ def multiprocess_run(scenario, domain: int, tmp: Path, timeout: float = 300.0) -
         observer = Node('bench_observer', context=context)
 
         def on_state(serialized):
-            received.setdefault(_stamp_ns(serialized), time.perf_counter())
+            received.setdefault(header_of(serialized)[0], time.perf_counter())
 
         observer.create_subscription(
             JointState, qos.JOINT_STATES, on_state, qos.CONTROL_QOS, raw=True
@@ -677,7 +667,7 @@ def bench_multiprocess(args, results, samples, domains):
             )
     results['graph_rtf_multiprocess'] = median(rtf)
     results['details']['multiprocess'] = {
-        'processes': 'ros2 run cyl_sim plant (-p wait_for_subscribers:=2), cyl_sim trajectory, '
+        'processes': 'ros2 run cyl_sim plant (-p wait_for_subscribers:=3), cyl_sim trajectory, '
                      'cyl_control robust_controller (robust.mode linear); --params-file with '
                      'scenario paper and the duration',
         'timing': 'observer node in the bench process (raw subscription to /joint_states): '
