@@ -46,7 +46,9 @@ import numpy as np
 BENCH = Path(__file__).resolve().parent
 ROOT = BENCH.parent
 VENV_BIN = Path(sys.executable).parent
-SECTIONS = ('offline', 'latency', 'batch', 'pingpong', 'graph', 'multiprocess', 'recorder')
+SECTIONS = (
+    'offline', 'latency', 'batch', 'pingpong', 'refusal', 'graph', 'multiprocess', 'recorder'
+)
 
 #: key -> (comparison, target) of the issue
 TARGETS = {
@@ -424,6 +426,74 @@ def bench_pingpong(args, results, samples, domains):
         'roundtrips_per_run': args.roundtrips,
         'qos': 'CONTROL_QOS (reliable, keep last 100)',
         'message': 'sensor_msgs/JointState, 3 joints',
+    }
+
+
+# ---------------------------------------------------------------------------------------------------
+# refusal of another run's messages
+
+
+def refusal_rate(domain: int, messages: int, batch: int = 500) -> dict:
+    """
+    Return the messages of another run a composed graph refuses per second, per topic.
+
+    A node of the graph's process publishes ``messages`` commands (then states) of another run in
+    batches of ``batch`` (within the subscriptions' 1000-deep histories); only the spinning that
+    takes and refuses them is timed: the plant and the collector take each command, the controller,
+    the trajectory and the collector each state.
+    """
+    from cyl_control.graph import Graph
+    from cyl_msgs_util import qos
+    from cyl_msgs_util.conversions import joint_state_msg
+    from sensor_msgs.msg import JointState
+
+    rates = {}
+    with Graph(paper_scenario(2.0), 'pid', domain_id=domain) as graph:
+        node = graph.collector
+        topics = {
+            qos.JOINT_COMMANDS: (
+                joint_state_msg(0, effort=[1.0, 2.0, 3.0], run_id='intruder'),
+                lambda: graph.plant.stepper.gate.refused['foreign_run'],
+            ),
+            qos.JOINT_STATES: (
+                joint_state_msg(0, [0.1, 0.3, 0.2], [0.0] * 3, run_id='intruder'),
+                lambda: graph.controller.refused[qos.JOINT_STATES],
+            ),
+        }
+        for topic, (msg, refused) in topics.items():
+            publisher = node.create_publisher(JointState, topic, qos.CONTROL_QOS)
+            deadline = time.monotonic() + 30
+            while publisher.get_subscription_count() < 2:
+                graph.executor.spin_once(timeout_sec=0.01)
+                if time.monotonic() > deadline:
+                    raise TimeoutError(f'refusal bench: no subscriber on {topic}')
+            spun = 0.0
+            for done in range(batch, messages + 1, batch):
+                for _ in range(batch):
+                    publisher.publish(msg)
+                started = time.perf_counter()
+                while refused() < done:
+                    graph.executor.spin_once(timeout_sec=1.0)
+                    if time.perf_counter() - started > 60:
+                        raise TimeoutError(f'refusal bench: {refused()} of {done} refused')
+                spun += time.perf_counter() - started
+            rates[topic] = refused() / spun
+    return rates
+
+
+def bench_refusal(args, results, samples, domains):
+    rates = {}
+    for r in range(args.repeats):
+        for topic, rate in refusal_rate(domains.take(), args.recorder_messages).items():
+            rates.setdefault(topic, []).append(rate)
+        say(f'refusal {r + 1}/{args.repeats}: ' + ', '.join(
+            f'{topic} {values[-1]:.0f}/s' for topic, values in rates.items()))
+    for topic, values in rates.items():
+        key = f'foreign_refused_per_s_{topic.strip("/")}'
+        results[key], samples[key] = median(values), values
+    results['details']['refusal'] = {
+        'what': 'messages of another run refused per second of executor time by a composed '
+        'graph (plant, trajectory, controller, collector); publishing not timed',
     }
 
 
@@ -954,6 +1024,7 @@ def main(argv=None) -> int:
         'latency': lambda: bench_latency(args, results, samples),
         'batch': lambda: bench_batch(args, results, samples),
         'pingpong': lambda: bench_pingpong(args, results, samples, domains),
+        'refusal': lambda: bench_refusal(args, results, samples, domains),
         'graph': lambda: bench_graph(args, results, samples, domains),
         'multiprocess': lambda: bench_multiprocess(args, results, samples, domains),
         'recorder': lambda: bench_recorder(args, results, samples, domains),
