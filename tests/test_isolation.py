@@ -6,9 +6,9 @@ their solo (offline) numbers; floods of another run's commands, states and desir
 counted and reported; a second controller answering a run ends it, naming the publishers.
 """
 
-import json
 from pathlib import Path
 import subprocess
+import threading
 import time
 
 from conftest import NodeProcess, short, VENV_BIN, wire_cdr
@@ -19,6 +19,7 @@ from cyl_control.graph import Collector, Graph, isolated_context
 from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import desired_window_msg, joint_state_msg
 from cyl_msgs_util.interface import header_of
+from cyl_msgs_util.node_support import publishers_of
 from cyl_sim.safety import RunFailed
 from cyl_sim.scenario_parameters import scenario_parameters
 from diagnostic_msgs.msg import DiagnosticArray
@@ -36,36 +37,65 @@ def assert_equals_offline(record, scenario, controller):
     assert record.metrics() == offline.metrics()
 
 
+class ComposedRun(threading.Thread):
+    """
+    A composed robust run in a thread of its own, started once it has discovered ``meets``.
+
+    ``meets``: a node of another run whose /joint_commands publisher the run's plant must see
+    before it starts, so that the two runs meet; ``record`` and ``refused`` (the commands its plant
+    refused as another run's) are set when it ends, ``error`` if it failed.
+    """
+
+    def __init__(self, scenario, domain: int, meets: str):
+        super().__init__()
+        self.scenario, self.domain, self.meets = scenario, domain, meets
+        self.record = self.refused = self.error = None
+
+    def run(self):
+        try:
+            with Graph(self.scenario, 'robust', domain_id=self.domain) as graph:
+                deadline = time.monotonic() + 60
+                while self.meets not in publishers_of(graph.plant, qos.JOINT_COMMANDS):
+                    if time.monotonic() > deadline:
+                        raise TimeoutError(f'{self.meets} not discovered')
+                    graph.executor.spin_once(timeout_sec=0.05)
+                self.record = graph.run(timeout=120)
+                self.refused = graph.plant.stepper.gate.refused['foreign_run']
+        except Exception as error:  # noqa: BLE001 - reported by the test
+            self.error = error
+
+
 def test_a_run_of_processes_and_a_composed_run_in_one_domain_give_their_solo_numbers(
     paper, tmp_path, ros_domain
 ):
-    scenario = short(paper, 5.0)
+    scenario = short(paper, 10.0)  # long enough for the composed run to start and end in it
     params = tmp_path / 'params.yaml'
-    params.write_text('/**:\n  ros__parameters:\n    duration: 5.0\n    run_id: procs\n')
+    params.write_text('/**:\n  ros__parameters:\n    duration: 10.0\n    run_id: procs\n')
     args = ['--ros-args', '--params-file', str(params)]
     processes = [
         NodeProcess(tmp_path, 'cyl_control', 'pid_controller', *args),
         NodeProcess(tmp_path, 'cyl_sim', 'trajectory', *args),
-        # it starts once the controller, the trajectory and the collector below listen to it
-        NodeProcess(tmp_path, 'cyl_sim', 'plant', *args, '-p', 'wait_for_subscribers:=3'),
     ]
-    composed = None
+    composed = ComposedRun(short(paper, 2.0), ros_domain, '/pid_controller')
     try:
         with isolated_context(ros_domain) as context:
             collector = Collector(scenario, 'procs', context=context)
             executor = EventsExecutor(context=context)
             executor.add_node(collector)
+            deadline = time.monotonic() + 60
+            while any(s.get_publisher_count() == 0 for s in collector.subscriptions
+                      if s.topic_name in (qos.JOINT_COMMANDS, qos.DESIRED)):
+                assert time.monotonic() < deadline, ''.join(p.output() for p in processes)
+                executor.spin_once(timeout_sec=0.05)  # the collector hears controller, trajectory
+            # the plant starts once the controller, the trajectory and the collector listen to it
+            processes.append(
+                NodeProcess(tmp_path, 'cyl_sim', 'plant', *args, '-p', 'wait_for_subscribers:=3'))
             plant = processes[-1].process
             deadline = time.monotonic() + 120
             while plant.poll() is None and time.monotonic() < deadline:
                 executor.spin_once(timeout_sec=0.05)
-                if composed is None and not np.isnan(collector.arrays['q'][0]).any():
-                    # the run of processes has begun: a composed run of its own id meets it
-                    composed = subprocess.Popen(
-                        [str(VENV_BIN / 'cyl'), 'run', '--controller', 'robust', '--duration',
-                         '3.0', '--out', str(tmp_path / 'composed')],
-                        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
-                    )
+                if composed.ident is None and not np.isnan(collector.arrays['q'][0]).any():
+                    composed.start()  # the run of processes has begun: the composed run meets it
             deadline = time.monotonic() + 30
             while time.monotonic() < deadline and any(
                 np.isnan(values).any() for values in collector.arrays.values()
@@ -76,19 +106,13 @@ def test_a_run_of_processes_and_a_composed_run_in_one_domain_give_their_solo_num
             record = collector.record()
             executor.shutdown()
             collector.destroy_node()
-        output, _ = composed.communicate(timeout=120)
+        composed.join(timeout=120)
     finally:
         for process in processes:
             process.stop()
-        if composed is not None:
-            composed.kill()
-    assert 'foreign_run' in processes[-1].output(), logs + output  # the runs met, kept apart
+    assert composed.error is None and composed.refused > 0, (composed.error, logs)  # they met
     assert_equals_offline(record, scenario, 'pid')
-    assert composed.returncode == 0, output
-    row = json.loads((tmp_path / 'composed' / 'metrics.json').read_text())['runs'][0]
-    composed_scenario = short(paper, 3.0)
-    offline = run_offline(composed_scenario, make_controller('robust', composed_scenario))
-    assert {key: row[key] for key in offline.metrics()} == offline.metrics()
+    assert_equals_offline(composed.record, composed.scenario, 'robust')
 
 
 RATE = 500  #: the intruder's messages per second on each of /joint_commands and /joint_states

@@ -23,6 +23,7 @@ import pytest
 import rclpy
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 
 
@@ -55,7 +56,8 @@ def command(stamp_ns, effort, names=NAMES):
 def test_leaving_the_workspace_ends_the_run_with_the_last_state(context):
     node = plant_node(context, radial_range=[0.29, 0.31])
     published = []
-    node.state_publisher.publish = published.append
+    node.state_publisher.publish = lambda data: published.append(
+        deserialize_message(data, JointState))
     while not node.finished.done() and node.plant.tick < 5000:
         node.on_command(command(node.plant.time_ns, [0.0, 200.0, 11.77]))
     assert (
@@ -175,7 +177,7 @@ def test_watchdog_acts_within_its_timeout_when_the_controller_is_killed_and_trac
             spin_until(lambda: command_subscription.get_publisher_count() > 0)
             # the default safe action (hold) and workspace box: the run must survive the outage
             plant = NodeProcess(tmp_path, 'cyl_sim', 'plant', *args, '-p', 'mode:=free_running',
-                                '-p', 'wait_for_subscribers:=2', '-p', 'command_timeout:=0.05')
+                                '-p', 'wait_for_subscribers:=3', '-p', 'command_timeout:=0.05')
             processes.append(plant)
             # kill once past 1.5 s while the controller answers: one that waited for a late
             # /desired window has tripped the watchdog already (seen once), and the kill must

@@ -25,8 +25,8 @@ from __future__ import annotations
 from collections import Counter
 
 from cyl_msgs_util import qos
-from cyl_msgs_util.conversions import desired_points, joint_state_arrays, joint_state_msg
-from cyl_msgs_util.interface import header_of
+from cyl_msgs_util.conversions import desired_points, joint_state_arrays
+from cyl_msgs_util.interface import header_of, JOINT_NAMES
 from cyl_msgs_util.node_support import (
     ConfigurationError,
     declare_parameters,
@@ -39,6 +39,7 @@ from cyl_msgs_util.node_support import (
     run_node,
 )
 from cyl_msgs_util.parameters import package_schema
+from cyl_msgs_util.wire import JointStateCodec
 from cyl_sim.integrator import seconds
 from cyl_sim.scenario_parameters import declare_scenario
 import numpy as np
@@ -67,6 +68,8 @@ class ControllerNode(Node):
         self.settings = declare_settings(self, CONTROLLER_NODE_PARAMETERS, controller=controller)
         self.controller_name = self.settings.controller
         self.run_id = declare_run_id(self)
+        self.state_codec = JointStateCodec(self.run_id, JOINT_NAMES)
+        self.command_codec = JointStateCodec(self.run_id, JOINT_NAMES, (0, 0, 3))
         self.refused = Counter()  #: messages refused, by topic (another run's, or malformed)
         self.reported_refusals = 0
         self.desired = DesiredBuffer(round(1e9 * self.settings.desired_tolerance))
@@ -78,8 +81,8 @@ class ControllerNode(Node):
             )
         except ValueError as error:
             raise ConfigurationError(str(error)) from None
-        self.pending_state = None
-        self.last_answer = None  # (stamp, command message)
+        self.pending_state = None  # (stamp, q, dq) waiting for its desired
+        self.last_answer = None  # (stamp, serialized command)
         self.publisher = self.create_publisher(JointState, qos.JOINT_COMMANDS, qos.CONTROL_QOS)
         self.diagnostics = Diagnostics(self, self.run_id)
         self.create_subscription(
@@ -154,10 +157,19 @@ class ControllerNode(Node):
         for stamp, q_d, dq_d, ddq_d in desired_points(msg):
             self.desired.add(stamp, q_d, dq_d, ddq_d)
         if self.pending_state is not None:
-            self.on_state(self.pending_state)
+            self.answer(*self.pending_state)
 
     def on_serialized_state(self, data: bytes) -> None:
-        """Answer a serialized /joint_states message of this run; refuse (count) any other."""
+        """
+        Answer a serialized /joint_states message of this run; refuse (count) any other.
+
+        A state in the graph's own shape (``cyl_msgs_util.wire``) is read without a message
+        object; any other is deserialised when its header names this run.
+        """
+        decoded = self.state_codec.decode(data)
+        if decoded is not None:
+            self.answer(decoded[0], np.array(decoded[1]), np.array(decoded[2]))
+            return
         try:
             _, run_id = header_of(data)
             msg = deserialize_message(data, JointState) if run_id == self.run_id else None
@@ -188,16 +200,21 @@ class ControllerNode(Node):
         self.reported_refusals = total
 
     def on_state(self, msg: JointState) -> None:
-        """Answer a state of this run with a command (or wait for its desired)."""
+        """Answer a state message of this run with a command (or wait for its desired)."""
         try:
             stamp, q, dq, _ = joint_state_arrays(msg)
         except ValueError as error:
             return self.warn(f'state refused: {error}')
-        if (
-            q.shape != (3,)
-            or dq.shape != (3,)
-            or not (np.isfinite(q).all() and np.isfinite(dq).all())
-        ):
+        if q.shape != (3,) or dq.shape != (3,):
+            return self.warn(
+                f'state at t = {seconds(stamp):g} s refused: position and velocity must be 3 '
+                f'finite numbers, got {q.tolist()}, {dq.tolist()}'
+            )
+        self.answer(stamp, q, dq)
+
+    def answer(self, stamp: int, q: np.ndarray, dq: np.ndarray) -> None:
+        """Answer the state (q, dq) stamped ``stamp`` [ns] with a command, or wait for desired."""
+        if not (np.isfinite(q).all() and np.isfinite(dq).all()):
             return self.warn(
                 f'state at t = {seconds(stamp):g} s refused: position and velocity must be 3 '
                 f'finite numbers, got {q.tolist()}, {dq.tolist()}'
@@ -207,15 +224,14 @@ class ControllerNode(Node):
             return
         desired = self.desired.at(stamp)
         if desired is None:
-            self.pending_state = msg
+            self.pending_state = (stamp, q, dq)
             return self.warn(
                 f'no desired within {self.desired.tolerance_ns / 1e9:g} s of t = '
                 f'{seconds(stamp):g} s; waiting for /desired'
             )
         self.pending_state = None
-        command = joint_state_msg(
-            stamp, effort=self.switch.compute(seconds(stamp), q, dq, *desired), run_id=self.run_id
-        )
+        torque = self.switch.compute(seconds(stamp), q, dq, *desired)
+        command = self.command_codec.encode(stamp, effort=torque)
         self.last_answer = (stamp, command)
         self.publisher.publish(command)
 

@@ -18,8 +18,9 @@ import time
 
 from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import desired_points, joint_state_arrays
-from cyl_msgs_util.interface import header_of
+from cyl_msgs_util.interface import header_of, JOINT_NAMES
 from cyl_msgs_util.node_support import keep_discovery_on_this_host, spin_until
+from cyl_msgs_util.wire import JointStateCodec
 from cyl_sim.plant_node import PlantNode
 from cyl_sim.safety import RunFailed
 from cyl_sim.scenario_parameters import scenario_parameters
@@ -30,6 +31,7 @@ from rclpy.context import Context
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.qos import HistoryPolicy, QoSProfile
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
@@ -42,7 +44,8 @@ class Collector(Node):
     """
     Gathers every tick's state, desired and command of run ``run_id`` into arrays by tick.
 
-    Messages of another run are told from their header and never deserialised.
+    States and commands in the graph's own shape (``cyl_msgs_util.wire``) are decoded without a
+    message object; others of this run are deserialised, another run's are dropped unread.
     """
 
     def __init__(self, scenario, run_id: str = '', **node_options):
@@ -54,21 +57,38 @@ class Collector(Node):
             name: np.full((count, 3), np.nan)
             for name in RunRecord.SIGNALS
         }
-        for topic, msg_type, handler, profile in (
-            (qos.JOINT_STATES, JointState, self.on_state, qos.CONTROL_QOS),
-            (qos.JOINT_COMMANDS, JointState, self.on_command, qos.CONTROL_QOS),
-            (qos.DESIRED, JointTrajectory, self.on_desired, qos.DESIRED_QOS),
+        # a history of the whole run: a collector that lags (another process, a busy thread)
+        # still gets every message
+        whole_run = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=count,
+            reliability=qos.CONTROL_QOS.reliability,
+            durability=qos.CONTROL_QOS.durability,
+        )
+        for topic, lengths, store in (
+            (qos.JOINT_STATES, (3, 3, 3), self.store_state),
+            (qos.JOINT_COMMANDS, (0, 0, 3), self.store_command),
         ):
             self.create_subscription(
-                msg_type, topic, self.of_this_run(msg_type, handler), profile, raw=True
+                JointState,
+                topic,
+                self.joint_state_taker(JointStateCodec(run_id, JOINT_NAMES, lengths), store),
+                whole_run,
+                raw=True,
             )
+        self.create_subscription(
+            JointTrajectory, qos.DESIRED, self.on_desired, qos.DESIRED_QOS, raw=True
+        )
 
-    def of_this_run(self, msg_type, handler):
-        """Return a raw-message callback that hands this run's messages, deserialised, on."""
+    def joint_state_taker(self, codec, store):
+        """Return the raw callback that hands this run's (stamp, q, dq, effort) to ``store``."""
 
         def take(data: bytes) -> None:
-            if header_of(data)[1] == self.run_id:
-                handler(deserialize_message(data, msg_type))
+            decoded = codec.decode(data)
+            if decoded is None and header_of(data)[1] == self.run_id:
+                decoded = joint_state_arrays(deserialize_message(data, JointState))
+            if decoded is not None:
+                store(*decoded)
 
         return take
 
@@ -76,18 +96,18 @@ class Collector(Node):
         tick = stamp // self.period_ns
         return tick if 0 <= tick < len(self.arrays['q']) else None
 
-    def on_state(self, msg):
-        stamp, q, dq, _ = joint_state_arrays(msg)
+    def store_state(self, stamp, q, dq, effort):
         if (tick := self._tick(stamp)) is not None:
             self.arrays['q'][tick], self.arrays['dq'][tick] = q, dq
 
-    def on_command(self, msg):
-        stamp, _, _, effort = joint_state_arrays(msg)
+    def store_command(self, stamp, q, dq, effort):
         if (tick := self._tick(stamp)) is not None:
             self.arrays['tau'][tick] = effort
 
-    def on_desired(self, msg):
-        for stamp, q_d, dq_d, ddq_d in desired_points(msg):
+    def on_desired(self, data: bytes):
+        if header_of(data)[1] != self.run_id:
+            return
+        for stamp, q_d, dq_d, ddq_d in desired_points(deserialize_message(data, JointTrajectory)):
             if (tick := self._tick(stamp)) is not None:
                 self.arrays['q_d'][tick], self.arrays['dq_d'][tick], self.arrays['ddq_d'][tick] = (
                     q_d,

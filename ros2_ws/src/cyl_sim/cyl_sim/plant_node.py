@@ -25,8 +25,7 @@ from __future__ import annotations
 import time
 
 from cyl_msgs_util import qos
-from cyl_msgs_util.conversions import clock_msg, joint_state_msg
-from cyl_msgs_util.interface import header_of
+from cyl_msgs_util.interface import header_of, JOINT_NAMES
 from cyl_msgs_util.node_support import (
     ConfigurationError,
     declare_run_id,
@@ -36,6 +35,7 @@ from cyl_msgs_util.node_support import (
     publishers_of,
     run_node,
 )
+from cyl_msgs_util.wire import ClockCodec, JointStateCodec
 from rclpy.node import Node
 from rclpy.serialization import deserialize_message
 from rclpy.task import Future
@@ -60,6 +60,9 @@ class PlantNode(Node):
         period = self.scenario.period
         self.settings = settings = declare_settings(self, PLANT_PARAMETERS)
         self.run_id = declare_run_id(self)
+        self.state_codec = JointStateCodec(self.run_id, JOINT_NAMES)
+        self.command_codec = JointStateCodec(self.run_id, JOINT_NAMES, (0, 0, 3))
+        self.clock_codec = ClockCodec()
         try:
             limits = SafetyLimits(
                 settings.torque_limit, settings.radial_range, settings.vertical_range
@@ -139,25 +142,33 @@ class PlantNode(Node):
             self.started = True
             self.stepper.start(time.monotonic())
         stamp = self.plant.time_ns
-        self.clock_publisher.publish(clock_msg(stamp))
+        self.clock_publisher.publish(self.clock_codec.encode(stamp))
         self.state_publisher.publish(
-            joint_state_msg(
-                stamp, self.plant.q, self.plant.dq, self.stepper.applied_torque, self.run_id
+            self.state_codec.encode(
+                stamp, self.plant.q, self.plant.dq, self.stepper.applied_torque
             )
         )
 
     def on_command(self, data: bytes) -> None:
-        """Offer a serialized /joint_commands message; one of another run is not deserialised."""
+        """
+        Offer a serialized /joint_commands message.
+
+        A command of this run in the graph's own shape (``wire``) is read without a message
+        object; any other is deserialised only when its header names this run.
+        """
         watchdog = self.stepper.watchdog_active
-        try:
-            stamp, run_id = header_of(data)
-            msg = deserialize_message(data, JointState) if run_id == self.run_id else JointState()
-        except (ValueError, RuntimeError):  # bytes that are no JointState
-            self.stepper.gate.refused['malformed'] += 1
-            return
-        publish, refusal = self.stepper.offer(
-            time.monotonic(), stamp, msg.name, msg.effort, run_id
-        )
+        decoded = self.command_codec.decode(data)
+        if decoded is not None:
+            stamp, names, effort, run_id = decoded[0], JOINT_NAMES, decoded[3], self.run_id
+        else:
+            try:
+                stamp, run_id = header_of(data)
+                msg = deserialize_message(data, JointState) if run_id == self.run_id else None
+            except (ValueError, RuntimeError):  # bytes that are no JointState
+                self.stepper.gate.refused['malformed'] += 1
+                return
+            names, effort = (msg.name, msg.effort) if msg is not None else ((), ())
+        publish, refusal = self.stepper.offer(time.monotonic(), stamp, names, effort, run_id)
         if refusal is not None and time.monotonic() >= self.next_refusal_log:
             self.next_refusal_log = time.monotonic() + 1.0  # a flood is logged once a second
             self.get_logger().warning(
