@@ -15,6 +15,7 @@ from conftest import assert_same_fields, wire_cdr
 from cyl_msgs_util import bag_writer
 from cyl_msgs_util.bag_reader import (
     bag_info,
+    BagError,
     jazzy_typestore,
     read_bag,
     read_messages,
@@ -29,7 +30,6 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPo
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader as RosbagsReader
-from rosbags.serde import SerdeError
 from rosbags.typesys import get_types_from_msg
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
@@ -363,7 +363,9 @@ def test_padded_serialize_message_output_is_refused_by_the_reader(tmp_path):
     with BagWriter(tmp_path / 'bag') as writer:
         writer.add_topic('/desired', 'trajectory_msgs/msg/JointTrajectory')
         writer.write('/desired', padded, 0)
-    with pytest.raises(SerdeError, match='size mismatch'):
+    refusal = (f'{tmp_path / "bag"}: /desired message at log time 0 ns is not CDR of '
+               'trajectory_msgs/msg/JointTrajectory: SerdeError: CDR message size mismatch')
+    with pytest.raises(BagError, match=re.escape(refusal)):
         list(read_messages(tmp_path / 'bag'))
 
 

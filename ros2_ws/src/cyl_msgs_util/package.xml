@@ -17,6 +17,8 @@
   <exec_depend>rosidl_runtime_py</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- mcap's zstd chunk compression; bag_reader names its error type -->
+  <exec_depend>python3-zstandard</exec_depend>
   <!-- from PyPI (requirements.txt pins them, and zstandard and lz4 for mcap's chunk
        compression): rosdep's pip keys -->
   <exec_depend>python3-mcap-pip</exec_depend>

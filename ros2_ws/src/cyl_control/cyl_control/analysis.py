@@ -25,10 +25,9 @@ from pathlib import Path
 import warnings
 
 from cyl_msgs_util import interface
-from cyl_msgs_util.bag_reader import jazzy_typestore, read_bag
+from cyl_msgs_util.bag_reader import bag_metadata, decode, read_bag
 from cyl_sim.integrator import seconds
 import numpy as np
-import yaml
 
 from .engine import RunRecord
 
@@ -59,15 +58,17 @@ def _ordered(values: np.ndarray, order: list | None) -> np.ndarray:
     """
     Return a per-joint field in joint1..3 order.
 
-    An empty field (a command's position, say) stays empty.
+    An empty field (a command's position, say) stays empty; ValueError for another length.
     """
+    if len(values) not in (0, len(order)):
+        raise ValueError(f'a per-joint field has {len(values)} entries, not {len(order)}')
     return values if len(values) == 0 else values[order]
 
 
-def _check_types(message) -> None:
+def _check_types(message, path) -> None:
     expected = TOPIC_TYPES[message.topic]
     if message.type_name != expected:
-        raise ValueError(f'{message.topic} must be {expected}, got {message.type_name!r}')
+        raise ValueError(f'{path}: {message.topic} must be {expected}, got {message.type_name!r}')
 
 
 def _read_topics(path) -> dict:
@@ -77,11 +78,10 @@ def _read_topics(path) -> dict:
     Each topic's messages are in the order they were recorded (a repeated stamp's last one is
     the last received); a TruncatedBagWarning passes through.
     """
-    typestore = jazzy_typestore()
     messages = {topic: [] for topic in TOPIC_TYPES}
     for message in read_bag(path, topics=TOPIC_TYPES, ordered=False):
-        _check_types(message)
-        messages[message.topic].append(typestore.deserialize_cdr(message.raw, message.type_name))
+        _check_types(message, path)
+        messages[message.topic].append(decode(message, path))
     return messages
 
 
@@ -168,13 +168,16 @@ def record_from_bag(path) -> RunRecord:
 
     Times are the tick stamps in s; q [rad, m, m], torques [N m, N, N]. Warns when ticks are
     missing between the first and the last complete tick; a truncated bag (TruncatedBagWarning) is
-    analysed up to its last complete chunk. ValueError when no tick has a state, a command and a
-    desired.
+    analysed up to its last complete chunk. ValueError naming the bag when no tick has a state, a
+    command and a desired or a message's joints do not read; a corrupt bag is a BagError.
     """
     messages = _read_topics(path)
-    states = _joint_states(messages[interface.JOINT_STATES])
-    commands = _joint_states(messages[interface.JOINT_COMMANDS])
-    desired = _desired(messages[interface.DESIRED])
+    try:
+        states = _joint_states(messages[interface.JOINT_STATES])
+        commands = _joint_states(messages[interface.JOINT_COMMANDS])
+        desired = _desired(messages[interface.DESIRED])
+    except ValueError as error:  # a message whose joints do not read
+        raise ValueError(f'{path}: {error}') from None
     tick_stamps = sorted(states.keys() & commands.keys() & desired.keys())
     if not tick_stamps:
         raise ValueError(
@@ -210,14 +213,10 @@ def run_description(path) -> dict:
     Its values are JSON values, as ``pipeline.run_spec_recorded`` writes them; {} for a lone
     ``.mcap`` or a bag without it.
     """
-    metadata = Path(path) / 'metadata.yaml'
-    if not metadata.is_file():
-        return {}
-    info = yaml.safe_load(metadata.read_text()).get('rosbag2_bagfile_information', {})
-    custom = info.get('custom_data') or {}
+    custom = (bag_metadata(path) or {}).get('custom_data') or {}
     try:
         return {key: json.loads(value) for key, value in custom.items()}
-    except (TypeError, ValueError):
+    except (AttributeError, TypeError, ValueError):
         return {}
 
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 import sys
+import tempfile
 
 from cyl_sim.safety import RunFailed
 from cyl_sim.scenario import ScenarioError
@@ -191,6 +192,31 @@ def _scenario_overrides(args) -> dict:
     return {} if args.duration is None else {'duration': args.duration}
 
 
+def _writable_out(out: Path | None) -> None:
+    """
+    Create the output directory ``out`` (None: no output) and check that a file can be written.
+
+    Called before any work starts, so that an output that cannot be written is refused at once.
+    """
+    if out is None:
+        return
+    if out.exists() and not out.is_dir():
+        raise ValueError(f'--out {out} is not a directory')
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out):
+            pass
+    except OSError as error:
+        raise ValueError(f'cannot write to --out {out}: {error.strerror or error}') from None
+
+
+def _check_before_work(specs, args) -> None:
+    """Check every run against the budget and the --out directory, before the first run starts."""
+    for spec in specs:
+        budget.check_run(spec.build(_scenario_overrides(args))[0], args.offline)
+    _writable_out(args.out)
+
+
 def _run_rows(specs, args) -> list:
     if not args.offline:
         from .graph import run_spec_graph
@@ -198,8 +224,7 @@ def _run_rows(specs, args) -> list:
         runner = run_spec_graph
     else:
         runner = run_spec_offline
-    for spec in specs:  # every run is checked before the first starts
-        budget.check_run(spec.build(_scenario_overrides(args))[0], args.offline)
+    _check_before_work(specs, args)
     rows = []
     for index, spec in enumerate(specs, 1):
         print(f'[{index}/{len(specs)}] {spec.name}', file=sys.stderr, flush=True)
@@ -226,8 +251,7 @@ def _paper(args) -> int:
     from .pipeline import paper
 
     specs = list(PAPER_SERIES)
-    for spec in specs:  # a bad --duration or a run beyond the budget fails here, before any run
-        budget.check_run(spec.build(_scenario_overrides(args))[0], args.offline)
+    _check_before_work(specs, args)  # a bad --duration, the budget, --out: before any run
     rows = paper(args.out, _scenario_overrides(args), specs, offline=args.offline)
     print(format_table(rows))
     print(
@@ -241,10 +265,12 @@ def _analyze(args) -> int:
     from .analysis import analyze_bag
     from .report import run_figures
 
+    missing = [str(bag) for bag in args.bags if not bag.exists()]
+    if missing:
+        raise ValueError(f'no bag at {", ".join(missing)}')
+    _writable_out(args.out)
     rows = []
     for bag in args.bags:
-        if not bag.exists():
-            raise ValueError(f'no bag at {bag}')
         record, row = analyze_bag(bag)
         rows.append(row)
         run_figures(record, args.out, row['name'])
@@ -289,6 +315,7 @@ def _sweep(args) -> int:
             raise ValueError('--mass-range applies to --samples only')
         instances = grid(args.mass_scale or [None], k, c, mode)
         budget.check_sweep(len(instances))
+    _writable_out(args.out)
     started, reported = time.perf_counter(), [-1]
 
     def progress(done, total):  # first called once the instances are validated
@@ -312,7 +339,6 @@ def _sweep(args) -> int:
     )
     print(format_sweep_table(rows))
     if args.out is not None:
-        args.out.mkdir(parents=True, exist_ok=True)
         path = args.out / 'sweep.json'
         path.write_text(json.dumps({'scenario': scenario.config, 'rows': rows}, indent=1) + '\n')
         print(f'wrote {path}')

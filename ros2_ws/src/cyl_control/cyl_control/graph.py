@@ -11,18 +11,16 @@ otherwise).
 from __future__ import annotations
 
 from contextlib import contextmanager, ExitStack
-import os
 import time
 
 from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import desired_points, joint_state_arrays
-from cyl_msgs_util.node_support import keep_discovery_on_this_host, spin_until
+from cyl_msgs_util.node_support import init, keep_discovery_on_this_host, spin_until
 from cyl_sim.plant_node import PlantNode
 from cyl_sim.safety import RunFailed
 from cyl_sim.scenario_parameters import scenario_parameters
 from cyl_sim.trajectory_node import TrajectoryNode
 import numpy as np
-import rclpy
 from rclpy.context import Context
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
@@ -90,9 +88,7 @@ def isolated_context(domain_id: int | None = None):
     """
     keep_discovery_on_this_host()
     context = Context()
-    if domain_id is None:
-        domain_id = int(os.environ.get('ROS_DOMAIN_ID', '0'))
-    rclpy.init(context=context, domain_id=domain_id)
+    init(None, context=context, domain_id=domain_id)
     try:
         yield context
     finally:

@@ -174,7 +174,9 @@ class McapChunkStorage:
 
     ``compression`` (a ``COMPRESSIONS`` key) applies per chunk of ``chunk_size`` bytes of
     uncompressed records; chunks reach the file as they fill. Summary, statistics, message and
-    chunk indexes are always written (older Jazzy MCAP readers fail without message indexes).
+    chunk indexes are always written (older Jazzy MCAP readers fail without message indexes), and
+    so are the CRCs of every chunk, of the data section and of the summary (``bag_reader`` checks
+    them).
     ``compression_mode`` is rosbags' rosbag2-level mode, which ``BagWriter`` never sets.
     """
 
@@ -183,7 +185,10 @@ class McapChunkStorage:
         self.path = path / f'{path.resolve().name}_0.mcap'
         self._file = _FlushEveryWrite(open(self.path, 'xb', buffering=0))
         self._mcap = McapWriter(
-            self._file, chunk_size=chunk_size, compression=COMPRESSIONS[compression]
+            self._file,
+            chunk_size=chunk_size,
+            compression=COMPRESSIONS[compression],
+            enable_data_crcs=True,
         )
         self._mcap.start(profile='ros2', library=LIBRARY)
         self._schema_ids: dict[str, int] = {}

@@ -13,6 +13,7 @@ import contextlib
 import functools
 import math
 import os
+import re
 import sys
 import tempfile
 import time
@@ -29,11 +30,13 @@ import rclpy
 import rclpy.context
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental.events_executor import EventsExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.parameter import Parameter as RosParameter
 from rclpy.task import Future
 
 
 EXIT_CONFIG_ERROR = 2
+MAX_DOMAIN_ID = 232  #: the largest ROS domain with Fast DDS ports (its process exits above)
 ROS_TYPES = {
     kind: getattr(RosParameter.Type, kind.upper().replace('INT', 'INTEGER'))
     for kind in (
@@ -51,6 +54,49 @@ ROS_TYPES = {
 
 class ConfigurationError(ParameterError):
     """A node's parameters do not make a valid configuration; the message names the parameter."""
+
+
+def _rcl_reason(error) -> str:
+    """Return an RCLError's message without the source locations rcl appends to it."""
+    return re.sub(r', at \S+:\d+', '', str(error))
+
+
+def init(args, **options) -> None:
+    """
+    ``rclpy.init`` with the command line ``args``.
+
+    ConfigurationError when rcl refuses them (a --params-file that is missing or not valid YAML,
+    a malformed -p or -r rule) or the environment (ROS_DOMAIN_ID not a number, or above
+    ``MAX_DOMAIN_ID``).
+    """
+    try:
+        rclpy.init(args=args, **options)
+    except _rclpy.RCLError as error:
+        raise ConfigurationError(_rcl_reason(error)) from None
+    context = options.get('context') or rclpy.get_default_context()
+    domain_id = context.get_domain_id()
+    if domain_id > MAX_DOMAIN_ID:
+        context.try_shutdown()
+        raise ConfigurationError(
+            f'ROS domain {domain_id} is above {MAX_DOMAIN_ID}, where Fast DDS has no ports'
+        )
+
+
+def resolved_topics(node, names, parameter: str = 'topics') -> list:
+    """
+    Return the topic ``names`` resolved for ``node``, each once; empty names are dropped.
+
+    ConfigurationError naming ``parameter`` for a name that is not a valid topic name.
+    """
+    topics = []
+    for name in filter(None, names):
+        try:
+            topics.append(node.resolve_topic_name(name))
+        except _rclpy.RCLError as error:
+            raise ConfigurationError(
+                f'parameter {parameter}: {name!r} is not a valid topic name: {_rcl_reason(error)}'
+            ) from None
+    return list(dict.fromkeys(topics))
 
 
 def on_sim_time(node_options: dict) -> dict:
@@ -168,7 +214,7 @@ def print_help(node_class, args) -> None:
     module = sys.modules.get(node_class.__module__)
     print((getattr(module, '__doc__', None) or node_class.__doc__ or '').strip() + '\n')
     context = rclpy.context.Context()
-    rclpy.init(args=[a for a in args if a not in ('-h', '--help')], context=context, domain_id=0)
+    init([a for a in args if a not in ('-h', '--help')], context=context, domain_id=0)
     with tempfile.TemporaryDirectory() as scratch, contextlib.chdir(scratch):
         _print_parameters(node_class, context)
 
@@ -267,9 +313,9 @@ def run_node(node_class, args=None) -> int:
             print(f'{node_class.__name__}: error: {error}', file=sys.stderr)
             return EXIT_CONFIG_ERROR
         return 0
-    rclpy.init(args=args)
     node = executor = None
     try:
+        init(args)
         node = node_class()
         executor = EventsExecutor()
         executor.add_node(node)

@@ -9,26 +9,27 @@ simulation time, paced as it was recorded. Header stamps are left as recorded.
 
 Publishers use the types stored in the bag and the QoS of ``recorder_node.topic_qos``; they are
 created before the first message and ``start_delay`` s of wall time pass before it, for subscribers
-to discover them.
+to discover them. The bag is read through once before that (``bag_reader`` checks its CRCs and
+chunks): a corrupt bag is refused before any message goes out.
 """
 
 from __future__ import annotations
 
 import time
 
-from cyl_msgs_util.bag_reader import bag_info, message_class, read_bag
+from cyl_msgs_util.bag_reader import bag_info, BagError, message_class, read_bag
 from cyl_msgs_util.node_support import (
     ConfigurationError,
     declare_settings,
     end,
+    init,
     keep_discovery_on_this_host,
+    resolved_topics,
     run_node,
     spin_until,
 )
 from cyl_msgs_util.parameters import package_schema
 from cyl_msgs_util.recorder_node import topic_qos
-from mcap.exceptions import McapError
-import rclpy
 from rclpy.clock import Clock, ClockType
 from rclpy.context import Context
 from rclpy.experimental.events_executor import EventsExecutor
@@ -57,10 +58,14 @@ class PlayerNode(Node):
             raise ConfigurationError('parameter bag: no bag given')
         try:
             recorded = bag_info(settings.bag)['topics']
-        except (OSError, McapError) as error:  # no such bag, or not an MCAP file
+            for _ in read_bag(settings.bag):  # CRCs and chunks checked before the first message
+                pass
+        except OSError as error:  # no such bag
             message = f'parameter bag: cannot read {settings.bag}: {error}'
             raise ConfigurationError(message) from None
-        requested = [self.resolve_topic_name(topic) for topic in settings.topics or () if topic]
+        except BagError as error:  # names the file and what is wrong with it
+            raise ConfigurationError(f'parameter bag: {error}') from None
+        requested = resolved_topics(self, settings.topics or ())
         selected = requested or list(recorded)
         missing = [topic for topic in selected if topic not in recorded]
         if missing:
@@ -149,7 +154,7 @@ def replay(bag, rate: float = 1.0, topics=None, context: Context | None = None) 
     if owned:
         keep_discovery_on_this_host()
         context = Context()
-        rclpy.init(context=context)
+        init(None, context=context)
     overrides = [Parameter('bag', value=str(bag)), Parameter('rate', value=float(rate))]
     if topics:
         overrides.append(Parameter('topics', value=list(topics)))

@@ -29,7 +29,13 @@ import time
 from cyl_msgs_util import qos
 from cyl_msgs_util.bag_reader import message_class
 from cyl_msgs_util.bag_writer import BagWriter, DEFAULT_CHUNK_SIZE, OfferedQos
-from cyl_msgs_util.node_support import ConfigurationError, declare_settings, end, run_node
+from cyl_msgs_util.node_support import (
+    ConfigurationError,
+    declare_settings,
+    end,
+    resolved_topics,
+    run_node,
+)
 from cyl_msgs_util.parameters import package_schema
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -131,7 +137,7 @@ class RecorderNode(Node):
                 'parameter custom_data: entries must be KEY=VALUE, got '
                 f'{list(settings.custom_data)!r}'
             ) from None
-        topics = list(dict.fromkeys(self.resolve_topic_name(t) for t in settings.topics if t))
+        topics = resolved_topics(self, settings.topics)
         if not topics:
             raise ConfigurationError('parameter topics: no topic to record')
         try:
