@@ -6,6 +6,7 @@ import os
 from pathlib import Path
 import re
 import signal
+import struct
 import subprocess
 import sys
 import warnings
@@ -17,11 +18,13 @@ from cyl_msgs_util.bag_reader import (
     bag_info,
     BagError,
     jazzy_typestore,
+    MCAP_MAGIC,
     read_bag,
     read_messages,
     TruncatedBagWarning,
 )
 from cyl_msgs_util.bag_writer import BagWriter, OfferedQos
+from mcap.opcode import Opcode
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 import pytest
@@ -593,3 +596,38 @@ def test_truncation_anywhere_recovers_a_prefix(tmp_path):
             warnings.simplefilter('ignore')
             recovered = [m.raw for m in read_bag(cut_file)]
         assert recovered == originals[: len(recovered)], cut
+
+
+def _first_chunk(data: bytes) -> tuple:
+    """Return (offset, length) of the first Chunk record of an MCAP file."""
+    position = len(MCAP_MAGIC)
+    while True:
+        opcode, length = struct.unpack_from('<BQ', data, position)
+        if opcode == Opcode.CHUNK:
+            return position, 9 + length
+        position += 9 + length
+
+
+@pytest.mark.parametrize('compression', ['zstd', 'lz4', 'none'])
+def test_a_corrupt_chunk_is_refused_by_its_crc_without_a_data_section_crc(
+        compression, tmp_path, originals):
+    """
+    Check that a chunk with a flipped byte is refused even when the data section CRC is 0.
+
+    Other writers (and this one before it stored it) leave the data section CRC 0; each chunk's own
+    CRC, or its decompression, still finds the fault, and the reader names the file.
+    """
+    bag = _write_bag(tmp_path / 'bag', originals[:200], compression)
+    file = bag / 'bag_0.mcap'
+    data = bytearray(file.read_bytes())
+    footer = len(data) - len(MCAP_MAGIC) - 29
+    summary_start = struct.unpack_from('<Q', data, footer + 9)[0]
+    struct.pack_into('<I', data, summary_start - 4, 0)  # DataEnd: no data section CRC
+    file.write_bytes(data)
+    assert len(list(read_bag(bag))) == 200  # intact: read as before
+    start, length = _first_chunk(data)
+    data[start + length - 20] ^= 0x10  # in the chunk's (compressed) records
+    file.write_bytes(data)
+    for read in (read_bag, read_messages):
+        with pytest.raises(BagError, match=f'^{re.escape(str(file))}: corrupt MCAP file: '):
+            list(read(bag))

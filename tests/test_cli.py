@@ -6,6 +6,7 @@ import sys
 
 from cyl_control.cli import main
 from cyl_control.metrics import METRIC_KEYS
+from cyl_msgs_util.bag_writer import BagWriter
 import pytest
 
 
@@ -151,3 +152,73 @@ def test_bad_scenario_file_through_the_executable(tmp_path, text, message):
         text=True,
     )
     assert result.returncode == 2 and result.stderr.strip() == f'cyl: error: {message}'
+
+
+def _bag(path):
+    """Return a bag directory of one /clock message at ``path``."""
+    with BagWriter(path) as writer:
+        writer.add_topic('/clock', 'rosgraph_msgs/msg/Clock')
+        writer.write('/clock', b'\x00\x01\x00\x00' + bytes(8), 0)
+    return path
+
+
+def _one_line(capfd) -> str:
+    err = capfd.readouterr().err
+    assert err.count('\n') == 1 and 'Traceback' not in err, err
+    return err.strip()
+
+
+def test_metadata_yaml_that_is_not_rosbag2_s_is_refused_in_one_line(tmp_path, ros_domain, capfd):
+    bag = _bag(tmp_path / 'bag')
+    (bag / 'metadata.yaml').write_text('foo: 1\n')
+    refusal = f'{bag}/metadata.yaml: not rosbag2 metadata (no rosbag2_bagfile_information mapping)'
+    assert main(['analyze', str(bag), '--out', str(tmp_path / 'out')]) == 2
+    assert _one_line(capfd) == f'cyl: error: {refusal}'
+    assert main(['replay', str(bag)]) == 2
+    assert _one_line(capfd) == f'cyl: error: parameter bag: {refusal}'
+
+
+def test_replay_refuses_a_topic_name_that_is_not_one(tmp_path, ros_domain, capfd):
+    assert main(['replay', str(_bag(tmp_path / 'bag')), '--topics', 'bad topic!']) == 2
+    assert _one_line(capfd).startswith(
+        "cyl: error: parameter topics: 'bad topic!' is not a valid topic name: failed to resolve "
+        'name: topic name must not contain characters other than alphanumerics'
+    )
+
+
+@pytest.mark.parametrize('argv, refusal', [
+    (['run', '--offline', '--controller', 'pid', '--out', '/proc/x'], 'cannot write to --out'),
+    (['run', '--controller', 'pid', '--out', '/proc/x'], 'cannot write to --out /proc/x'),
+    (['paper', '--offline', '--out', '/proc/self'], 'cannot write to --out /proc/self'),
+    (['paper', '--out', '{file}'], '--out {file} is not a directory'),
+    (['paper', '--offline', '--out', '{file}/sub'], 'cannot write to --out {file}/sub'),
+    (['sweep', '--out', '/proc/x'], 'cannot write to --out /proc/x'),
+    (['analyze', '{bag}', '--out', '/proc/x'], 'cannot write to --out /proc/x'),
+])
+def test_an_output_that_cannot_be_written_is_refused_before_any_work(
+        argv, refusal, tmp_path, capfd):
+    names = {'file': tmp_path / 'a_file', 'bag': _bag(tmp_path / 'bag')}
+    names['file'].write_text('')
+    assert main([arg.format(**names) for arg in argv]) == 2
+    assert _one_line(capfd).startswith(f'cyl: error: {refusal.format(**names)}')  # no run began
+
+
+def test_a_run_to_a_non_finite_state_fails_in_one_line(tmp_path, capfd):
+    path = tmp_path / 'huge.yaml'
+    path.write_text('disturbances: {external: {amplitude: [1.0e+300, 10, 10]}}\n')
+    argv = ['run', '--offline', '--controller', 'robust', '--scenario', str(path)]
+    assert main(argv + ['--duration', '0.1']) == 1
+    assert capfd.readouterr().err.splitlines()[-1] == (
+        'cyl: run failed: plant state became non-finite at t = 0.000000 s'
+    )
+
+
+@pytest.mark.parametrize('domain, refusal', [
+    ('abc', 'failed to initialize rcl: ROS_DOMAIN_ID is not an integral number'),
+    ('300', 'ROS domain 300 is above 232, where Fast DDS has no ports'),
+])
+def test_a_domain_rcl_refuses_is_one_line(domain, refusal, monkeypatch, capfd):
+    monkeypatch.setenv('ROS_DOMAIN_ID', domain)
+    assert main(['run', '--controller', 'pid', '--duration', '0.05']) == 2
+    err = capfd.readouterr().err
+    assert err.splitlines() == ['[1/1] pid', f'cyl: error: {refusal}']

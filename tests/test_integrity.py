@@ -190,3 +190,51 @@ def test_every_entry_point_keeps_discovery_on_this_host_unless_told_otherwise(
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')
     assert run_node(PlantNode, ['--help']) == 0
     assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
+
+
+@pytest.mark.parametrize('arguments, refusal', [
+    (['--params-file', '{missing}'],
+     "failed to initialize rcl: Couldn't parse params file: '--params-file {missing}'. Error: "
+     'Error opening YAML file'),
+    (['--params-file', '{bad_yaml}'], "Couldn't parse params file: '--params-file {bad_yaml}'"),
+    (['--params-file', '{wrong_type}'],
+     "parameter duration: Trying to set parameter 'duration' to 'abc' of type 'STRING', "
+     "expecting type 'DOUBLE'"),
+    (['-p', 'duration:=[1'], "Couldn't parse parameter override rule: '-p duration:=[1'"),
+])
+def test_node_arguments_rcl_or_the_schema_refuse_end_in_one_line_and_status_2(
+        arguments, refusal, ros_domain, tmp_path, capfd):
+    from cyl_msgs_util.node_support import run_node
+
+    files = {name: tmp_path / f'{name}.yaml' for name in ('missing', 'bad_yaml', 'wrong_type')}
+    files['bad_yaml'].write_text('plant:\n  ros__parameters:\n    duration: [1\n')
+    files['wrong_type'].write_text('plant:\n  ros__parameters:\n    duration: abc\n')
+    arguments = [argument.format(**files) for argument in arguments]
+    assert run_node(PlantNode, ['--ros-args', *arguments]) == 2
+    err = capfd.readouterr().err
+    assert 'Traceback' not in err
+    assert err.splitlines()[-1].startswith('PlantNode: error: ')
+    assert refusal.format(**files) in err.splitlines()[-1]
+
+
+def test_a_missing_params_file_through_ros2_run_is_one_line_and_status_2(ros_domain, tmp_path):
+    result = subprocess.run([str(VENV_BIN / 'ros2'), 'run', 'cyl_sim', 'plant', '--ros-args',
+                             '--params-file', str(tmp_path / 'missing.yaml')],
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 2 and 'Traceback' not in result.stderr
+    assert result.stderr.splitlines()[-1].startswith(
+        "PlantNode: error: failed to initialize rcl: Couldn't parse params file")
+
+
+def test_the_recorder_refuses_a_topic_name_that_is_not_one_before_creating_the_bag(
+        ros_domain, tmp_path, capfd):
+    from cyl_msgs_util.node_support import run_node
+    from cyl_msgs_util.recorder_node import RecorderNode
+
+    arguments = ['-p', "topics:=['/clock', 'bad topic!']", '-p', f'output:={tmp_path / "bag"}']
+    assert run_node(RecorderNode, ['--ros-args', *arguments]) == 2
+    assert capfd.readouterr().err.splitlines()[-1].startswith(
+        "RecorderNode: error: parameter topics: 'bad topic!' is not a valid topic name: failed to "
+        'resolve name: topic name must not contain characters other than alphanumerics'
+    )
+    assert not (tmp_path / 'bag').exists()

@@ -26,10 +26,10 @@ import warnings
 import zlib
 
 from cyl_msgs_util import bounded_yaml
-from mcap.exceptions import McapError
+from mcap.exceptions import InvalidMagic, McapError
 from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Footer, Message, Schema
+from mcap.records import Channel, Message, Schema
 from mcap.stream_reader import StreamReader
 from rosbags.serde import SerdeError
 from rosbags.typesys import get_typestore, Stores, TypesysError
@@ -214,14 +214,13 @@ def _scan_complete_records(file: Path, topics: set[str] | None) -> list[BagMessa
     """
     Return the messages of the file's complete records, in log-time order (ties keep file order).
 
-    The scan ends at the first record the file ends in (cut anywhere, even in its header); a
-    record before that which does not read (bad CRC, unknown channel, ...) is a BagError, as is a
-    bad closing magic after the footer.
+    The scan ends at the first record the file ends in (cut anywhere, even in its header or
+    magic); a record before that which does not read (bad CRC, unknown channel, ...) is a
+    BagError, as is a whole magic that is not MCAP's.
     """
     schemas: dict[int, Schema] = {}
     channels: dict[int, Channel] = {}
     messages: list[BagMessage] = []
-    footer_read = False
     with open(file, 'rb') as raw:
         stream = _Bounded(raw, os.fstat(raw.fileno()).st_size)
         try:
@@ -239,9 +238,8 @@ def _scan_complete_records(file: Path, topics: set[str] | None) -> list[BagMessa
                         messages.append(
                             BagMessage(channel.topic, type_name, record.log_time, record.data)
                         )
-                footer_read = footer_read or isinstance(record, Footer)
         except _CORRUPTION as error:
-            if footer_read or stream.tell() < stream.size:
+            if isinstance(error, InvalidMagic) or stream.tell() < stream.size:
                 raise _corrupt(file, error) from None
     messages.sort(key=lambda message: message.log_time_ns)  # stable: ties keep file order
     return messages
