@@ -38,6 +38,7 @@ from cyl_msgs_util.node_support import (
     declare_run_id,
     declare_settings,
     end,
+    resolved_topics,
     run_node,
 )
 from cyl_msgs_util.parameters import package_schema
@@ -144,7 +145,7 @@ class RecorderNode(Node):
                 'parameter custom_data: entries must be KEY=VALUE, got '
                 f'{list(settings.custom_data)!r}'
             ) from None
-        topics = list(dict.fromkeys(self.resolve_topic_name(t) for t in settings.topics if t))
+        topics = resolved_topics(self, settings.topics)
         if not topics:
             raise ConfigurationError('parameter topics: no topic to record')
         try:
