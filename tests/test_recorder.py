@@ -1,7 +1,8 @@
 """
 Tests of the recorder and player nodes.
 
-Nothing lost, every compression, replay timing, signals, SIGKILL, bad output, disk full.
+Nothing lost, every compression, replay timing, signals, SIGKILL (bounded loss, reindex), drop
+counts, bad output, disk full.
 
 Each test has its own DDS domain (``ros_domain``) and rclpy context; recorders under test run in
 process, or as ``python -m cyl_msgs_util.recorder_node`` subprocesses where signals and exit
@@ -21,6 +22,7 @@ import time
 import warnings
 
 from conftest import assert_same_fields, wire_cdr
+from cyl_control.cli import main as cyl
 from cyl_control.graph import isolated_context
 from cyl_msgs_util import qos
 from cyl_msgs_util.bag_reader import bag_info, read_bag, read_messages, TruncatedBagWarning
@@ -37,6 +39,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
+from rosbags.highlevel import AnyReader
 from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import get_typestore, Stores
 from rosgraph_msgs.msg import Clock
@@ -578,3 +581,107 @@ def test_write_error_is_logged_and_ends_the_recorder_with_status_1(ros_domain, t
         output, _ = process.communicate(timeout=TIMEOUT)
     assert process.returncode == 1, output
     assert f'cannot write bag {bag}' in output and 'recording stopped' in output
+    # the final line counts what was received and not written (at least the failed write)
+    (summary,) = [line for line in output.splitlines() if f'messages to {bag}' in line]
+    assert int(summary.split('; dropped ')[1].split(',')[0]) >= 1, summary
+
+
+def test_recorder_reports_its_counts_and_drops_on_diagnostics(graph, tmp_path):
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    reports = []
+    listener = graph.add(Node, 'listener')
+    listener.create_subscription(DiagnosticArray, qos.DIAGNOSTICS, reports.append, 10)
+    recorder = graph.add(RecorderNode, output=str(tmp_path / 'bag'))
+    source = Source(graph.context)
+    graph.nodes.append(source.node)
+    graph.spin_until(source.matched)
+    with graph.spinning():
+        source.publish(200)
+    graph.spin_until(lambda: recorder.counts[qos.JOINT_STATES] == 200)
+
+    def values():
+        statuses = [s for array in reports for s in array.status if s.name == '/recorder']
+        return {kv.key: kv.value for kv in statuses[-1].values} if statuses else {}
+
+    graph.spin_until(lambda: values().get(f'recorded {qos.JOINT_STATES}') == '200')
+    assert values()[f'dropped {qos.JOINT_STATES}'] == '0'
+    assert values()['output'] == str(tmp_path / 'bag')
+
+
+def assert_whole(bag, messages):
+    """Assert that rosbags' AnyReader, the mcap seeking reader and bag_reader read ``messages``."""
+    with AnyReader([bag]) as reader:
+        assert reader.message_count == messages
+        assert sum(1 for _ in reader.messages()) == messages
+    with open(bag / 'bag_0.mcap', 'rb') as stream:
+        summary = make_reader(stream).get_summary()
+    assert summary.statistics.message_count == messages and summary.chunk_indexes
+    with warnings.catch_warnings():
+        warnings.simplefilter('error', TruncatedBagWarning)
+        assert sum(metadata_counts(bag).values()) == sum(1 for _ in read_bag(bag)) == messages
+
+
+def test_sigkill_of_an_idle_recorder_loses_nothing_and_reindex_makes_the_bag_whole(
+    ros_domain, tmp_path, capsys
+):
+    # 2000 messages (about 100 KB) never fill the default 1 MiB chunk: flush_period writes it.
+    bag, count = tmp_path / 'bag', 1000
+    with recorder_process(bag, '-p', 'custom_data:=[run=idle]') as (process, source):
+        source.publish(count)
+        stored = wait_for_chunks(bag, 2 * count)
+        process.send_signal(signal.SIGKILL)
+        process.wait()
+    assert stored == 2 * count
+    assert not (bag / 'metadata.yaml').exists()
+    with pytest.raises(FileNotFoundError, match='metadata'):
+        AnyReader([bag]).open()  # rosbags cannot read a killed bag
+    assert cyl(['reindex', str(bag)]) == 0
+    assert f'reindexed {bag}: {2 * count} messages' in capsys.readouterr().out
+    assert_whole(bag, 2 * count)
+    assert_gap_free_prefix(bag, count)
+    assert sorted(p.name for p in bag.iterdir()) == ['bag_0.mcap', 'metadata.yaml']
+
+
+def test_sigkill_under_load_loses_at_most_about_a_flush_period(ros_domain, tmp_path):
+    bag, rate_hz, flush_period = tmp_path / 'bag', 1000, 0.5
+    with recorder_process(bag, '-p', f'flush_period:={flush_period}') as (process, source):
+        publishing = threading.Thread(target=source.publish, args=(4 * rate_hz, 1 / rate_hz))
+        publishing.start()
+        while source.sent < 2 * rate_hz:  # at least 2 s of publishing, whatever the speed
+            time.sleep(0.01)
+        process.send_signal(signal.SIGKILL)
+        killed_ns = time.time_ns()
+        process.wait()
+        publishing.join()
+    with pytest.warns(TruncatedBagWarning):
+        assert_gap_free_prefix(bag, source.sent)
+        last_logged_ns = max(message.log_time_ns for message in read_bag(bag))
+    lost = (killed_ns - last_logged_ns) / 1e9
+    print(f'SIGKILL lost the last {lost:.3f} s of received data')
+    assert lost < 2 * flush_period + 0.5  # the open chunk, at most flush_period old, and a timer
+    assert cyl(['reindex', str(bag)]) == 0
+    with AnyReader([bag]) as reader:
+        assert reader.message_count == sum(1 for _ in read_bag(bag)) > 0
+
+
+def test_reindex_keeps_a_finalised_bag_and_its_custom_data(graph, tmp_path):
+    bag = tmp_path / 'bag'
+    record(graph, bag, 300, compression='lz4', chunk_size=4096, custom_data=['run="a"'])
+    before = list(read_bag(bag))
+    assert cyl(['reindex', str(bag)]) == 0
+    assert list(read_bag(bag)) == before
+    assert_whole(bag, len(before))
+    information = yaml.safe_load((bag / 'metadata.yaml').read_text())
+    assert information['rosbag2_bagfile_information']['custom_data'] == {'run': '"a"'}
+    with open(bag / 'bag_0.mcap', 'rb') as stream:
+        chunks = make_reader(stream).get_summary().chunk_indexes
+    assert {chunk.compression for chunk in chunks} == {'lz4'}  # as recorded
+
+
+def test_reindex_refuses_what_is_not_a_bag_in_one_line(tmp_path, capsys):
+    (tmp_path / 'empty').mkdir()
+    assert cyl(['reindex', str(tmp_path / 'empty')]) == 2
+    assert capsys.readouterr().err.strip() == (
+        f'cyl: error: {tmp_path / "empty"}: expected one .mcap file, found 0'
+    )

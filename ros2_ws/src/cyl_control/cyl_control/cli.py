@@ -6,6 +6,7 @@
     cyl paper --out out/paper    (the paper's series, recorded: bags, figures, metrics, report)
     cyl analyze out/paper/bags/* --out out/analysis
     cyl replay out/paper/bags/robust --rate 2
+    cyl reindex bags/run1        (a killed recorder's bag: MCAP summary and metadata.yaml rebuilt)
 
 Every subcommand has --help. Bad input (unknown controller, scenario key, parameter value) prints
 one line and exits with status 2; a run that fails (the plant leaves its workspace or its state
@@ -121,6 +122,14 @@ def build_parser() -> argparse.ArgumentParser:
     replay.add_argument(
         '--topics', nargs='+', metavar='TOPIC', help='topics to replay (default: all)'
     )
+    reindex = commands.add_parser(
+        'reindex',
+        help="rebuild a killed recorder's bag: MCAP summary, indexes and metadata.yaml",
+        description='Rebuild the MCAP summary, indexes and metadata.yaml of a bag whose recorder '
+        'was killed (as ros2 bag reindex does), from its complete chunks, so that any rosbag2 '
+        'or MCAP reader reads it.',
+    )
+    reindex.add_argument('bag', type=Path, metavar='BAG', help='bag directory')
     sweep = commands.add_parser(
         'sweep',
         help='many robust-controller runs integrated together (batch engine); one metrics table',
@@ -266,6 +275,19 @@ def _replay(args) -> int:
     return 0
 
 
+def _reindex(args) -> int:
+    from cyl_msgs_util.bag_reindex import reindex
+
+    if not args.bag.exists():
+        raise ValueError(f'no bag at {args.bag}')
+    try:
+        count = reindex(args.bag)
+    except LookupError as error:  # a message type outside the Jazzy type store
+        raise ValueError(f'{args.bag}: {error}') from None
+    print(f'reindexed {args.bag}: {count} messages, metadata.yaml written')
+    return 0
+
+
 def _sweep(args) -> int:
     import json
     import time
@@ -319,7 +341,14 @@ def _sweep(args) -> int:
     return 0
 
 
-COMMANDS = {'run': _run, 'paper': _paper, 'analyze': _analyze, 'replay': _replay, 'sweep': _sweep}
+COMMANDS = {
+    'run': _run,
+    'paper': _paper,
+    'analyze': _analyze,
+    'replay': _replay,
+    'reindex': _reindex,
+    'sweep': _sweep,
+}
 
 
 def main(argv=None) -> int:

@@ -25,6 +25,7 @@ import functools
 import io
 import os
 from pathlib import Path
+import time
 
 from mcap.writer import CompressionType, LIBRARY_IDENTIFIER
 from mcap.writer import Writer as McapWriter
@@ -48,6 +49,9 @@ METADATA_VERSION = 9  # rosbag2 Jazzy BagMetadata::version
 ROS_DISTRO = 'jazzy'
 LIBRARY = f'cyl_msgs_util.bag_writer; {LIBRARY_IDENTIFIER}'
 DEFAULT_CHUNK_SIZE = 1024 * 1024  # bytes of uncompressed records per MCAP chunk
+#: wall time after which an open chunk with messages is closed (written to the file) [s]: what
+#: a SIGKILL can lose, however slowly the chunk fills
+DEFAULT_FLUSH_PERIOD = 0.5
 
 # rmw's RMW_DURATION_INFINITE (INT64_MAX ns), which rosbag2 writes as
 # {sec: 9223372036, nsec: 854775807}.
@@ -173,12 +177,22 @@ class McapChunkStorage:
     The file lies in the bag directory, as rosbag2_storage_mcap writes it.
 
     ``compression`` (a ``COMPRESSIONS`` key) applies per chunk of ``chunk_size`` bytes of
-    uncompressed records; chunks reach the file as they fill. Summary, statistics, message and
-    chunk indexes are always written (older Jazzy MCAP readers fail without message indexes).
+    uncompressed records; chunks reach the file as they fill, or once their first message is
+    ``flush_period`` s (monotonic wall time) old: checked at each write and by ``flush_due``, which
+    a writer that may fall idle calls periodically. Summary, statistics, message and chunk indexes
+    are always written (older Jazzy MCAP readers fail without message indexes).
     ``compression_mode`` is rosbags' rosbag2-level mode, which ``BagWriter`` never sets.
     """
 
-    def __init__(self, path: Path, compression_mode, *, compression: str, chunk_size: int):
+    def __init__(
+        self,
+        path: Path,
+        compression_mode,
+        *,
+        compression: str,
+        chunk_size: int,
+        flush_period: float,
+    ):
         # rosbag2 names the first (and, unsplit, only) file <bag directory name>_0.mcap.
         self.path = path / f'{path.resolve().name}_0.mcap'
         self._file = _FlushEveryWrite(open(self.path, 'xb', buffering=0))
@@ -188,6 +202,8 @@ class McapChunkStorage:
         self._mcap.start(profile='ros2', library=LIBRARY)
         self._schema_ids: dict[str, int] = {}
         self._channel_ids: dict[int, int] = {}
+        self._flush_period = flush_period
+        self._chunk_opened: float | None = None  # monotonic time of the open chunk's 1st message
 
     def add_msgtype(self, connection: Connection) -> None:
         """Register the connection's type and full definition as MCAP schema."""
@@ -222,6 +238,18 @@ class McapChunkStorage:
             data=bytes(data),
             publish_time=timestamp,
         )
+        if self._chunk_opened is None:
+            self._chunk_opened = time.monotonic()
+        self.flush_due()
+
+    def flush_due(self) -> None:
+        """Write the open chunk to the file if its first message is flush_period old."""
+        if (
+            self._chunk_opened is not None
+            and time.monotonic() - self._chunk_opened >= self._flush_period
+        ):
+            self._chunk_opened = None
+            self._mcap.flush()  # mcap: finishes the open chunk, if it has messages
 
     def close(self, version: int, metadata: str) -> None:
         """
@@ -245,9 +273,10 @@ class BagWriter:
     rosbag2 MCAP bag writer: ``add_topic`` then ``write`` serialised messages, then ``close``.
 
     ``path`` is the bag directory; it is created, and must not exist as a non-empty directory.
-    ``compression`` (``'zstd'``, ``'lz4'`` or ``'none'``) and ``chunk_size`` [bytes] are those
-    of ``McapChunkStorage``. ``custom_data``: string pairs kept in the bag metadata's
-    ``custom_data`` (rosbag2's ``--custom-data KEY=VALUE``), e.g. what the run was.
+    ``compression`` (``'zstd'``, ``'lz4'`` or ``'none'``), ``chunk_size`` [bytes] and
+    ``flush_period`` [s] are those of ``McapChunkStorage``. ``custom_data``: string pairs kept in
+    the bag metadata's ``custom_data`` (rosbag2's ``--custom-data KEY=VALUE``), e.g. what the run
+    was.
     """
 
     def __init__(
@@ -256,6 +285,7 @@ class BagWriter:
         compression: str = 'zstd',
         chunk_size: int = DEFAULT_CHUNK_SIZE,
         custom_data: dict | None = None,
+        flush_period: float = DEFAULT_FLUSH_PERIOD,
     ):
         if compression not in COMPRESSIONS:
             raise ValueError(
@@ -263,6 +293,8 @@ class BagWriter:
             )
         if chunk_size <= 0:
             raise ValueError(f'chunk_size must be > 0 bytes, not {chunk_size}')
+        if not flush_period > 0:
+            raise ValueError(f'flush_period must be > 0 s, not {flush_period}')
         self.path = Path(path)
         self._remove_empty_directory()
         self._bag = Rosbag2Writer(
@@ -270,7 +302,10 @@ class BagWriter:
         )
         self._bag.STORAGE_PLUGINS = {
             StoragePlugin.MCAP: functools.partial(
-                McapChunkStorage, compression=compression, chunk_size=chunk_size
+                McapChunkStorage,
+                compression=compression,
+                chunk_size=chunk_size,
+                flush_period=flush_period,
             )
         }
         for key, value in (custom_data or {}).items():
@@ -344,6 +379,11 @@ class BagWriter:
         if log_time_ns < 0:
             raise ValueError(f'log_time_ns must be >= 0, not {log_time_ns}')
         self._bag.write(self._topics[topic][0], log_time_ns, serialized)
+
+    def flush_due(self) -> None:
+        """Write the open chunk to the file if it is ``flush_period`` old (call it when idle)."""
+        if not self._closed:
+            self._bag.storage.flush_due()
 
     def close(self) -> None:
         """

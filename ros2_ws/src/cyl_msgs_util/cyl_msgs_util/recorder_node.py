@@ -18,6 +18,12 @@ What lands in the bag:
 The workbench topics have fixed types and the QoS of ``cyl_msgs_util.qos``; any other topic is
 subscribed once a publisher has appeared on it (graph polled every ``DISCOVERY_PERIOD`` s), with
 rosbag2's QoS rule.
+
+What a SIGKILL can lose is bounded: the open MCAP chunk goes to the file once its first message is
+``flush_period`` s old (checked at every write and, when idle, by a timer). Messages the recorder
+does not write are counted as dropped, per topic: those DDS reports lost (the ``message_lost``
+event, as rosbag2 counts them) and those received after a write error. Counts and drops go to
+/diagnostics once a second and into the final log line.
 """
 
 from __future__ import annotations
@@ -28,10 +34,22 @@ import time
 
 from cyl_msgs_util import qos
 from cyl_msgs_util.bag_reader import message_class
-from cyl_msgs_util.bag_writer import BagWriter, DEFAULT_CHUNK_SIZE, OfferedQos
-from cyl_msgs_util.node_support import ConfigurationError, declare_settings, end, run_node
+from cyl_msgs_util.bag_writer import (
+    BagWriter,
+    DEFAULT_CHUNK_SIZE,
+    DEFAULT_FLUSH_PERIOD,
+    OfferedQos,
+)
+from cyl_msgs_util.node_support import (
+    ConfigurationError,
+    declare_settings,
+    Diagnostics,
+    end,
+    run_node,
+)
 from cyl_msgs_util.parameters import package_schema
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
@@ -59,6 +77,7 @@ OTHER_TOPIC_QOS = QoSProfile(
 #: in process). Fast DDS allocates history samples as they fill: 10 000 cost a few MB here.
 RECEIVE_DEPTH = 10_000
 DISCOVERY_PERIOD = 0.1  # s of wall time between graph polls for topics outside the workbench
+STATUS_PERIOD = 1.0  # s of wall time between /diagnostics reports
 RECORDER_PARAMETERS = package_schema('cyl_msgs_util', 'recorder')
 EXIT_WRITE_ERROR = 1
 
@@ -109,9 +128,13 @@ class RecorderNode(Node):
     """
     Thin shell around ``bag_writer.BagWriter``: one raw subscription per topic, one bag per node.
 
-    ``counts`` holds the messages written per topic. ``destroy_node`` (or ``close``) finalises the
-    bag. A write error (disk full) is logged and ends the node: ``finished`` completes with
-    ``EXIT_WRITE_ERROR``.
+    ``counts`` holds the messages written per topic, ``dropped`` those not written (module
+    docstring). ``destroy_node`` (or ``close``) finalises the bag. A write error (disk full) is
+    logged and ends the node: ``finished`` completes with ``EXIT_WRITE_ERROR``.
+
+    The workbench topics are subscribed with /joint_states last, so a plant that waits for the
+    recorder among its /joint_states subscribers (``wait_for_subscribers``) starts once the
+    recorder's other subscriptions exist too.
     """
 
     def __init__(self, **node_options):
@@ -122,6 +145,7 @@ class RecorderNode(Node):
             topics=DEFAULT_TOPICS,
             output=time.strftime('bags/run_%Y%m%d_%H%M%S'),
             chunk_size=DEFAULT_CHUNK_SIZE,
+            flush_period=DEFAULT_FLUSH_PERIOD,
         )
         self.output = settings.output
         try:
@@ -140,6 +164,7 @@ class RecorderNode(Node):
                 compression=settings.compression,
                 chunk_size=settings.chunk_size,
                 custom_data=custom_data,
+                flush_period=settings.flush_period,
             )
         except OSError as error:
             raise ConfigurationError(
@@ -147,19 +172,23 @@ class RecorderNode(Node):
                 f'{error.strerror or error}'
             ) from None
         self.counts: dict[str, int] = {}
+        self.dropped: dict[str, int] = {}
         self.closed = False
+        self.failure: str | None = None  #: why recording stopped with an error
         self.finished = Future()  #: completes when recording ends (result: the exit status)
         self.undiscovered = [topic for topic in topics if topic not in WORKBENCH_TOPICS]
-        for topic in topics:
+        steady = Clock(clock_type=ClockType.STEADY_TIME)  # wall time, whatever use_sim_time says
+        self.create_timer(settings.flush_period / 2, self.flush_due, clock=steady)
+        self.diagnostics = Diagnostics(self)
+        self.create_timer(STATUS_PERIOD, self.report_status, clock=steady)
+        for topic in sorted(topics, key=lambda topic: topic == qos.JOINT_STATES):
             if topic in WORKBENCH_TOPICS:
                 type_name, profile = WORKBENCH_TOPICS[topic]
                 self.subscribe(topic, type_name, profile, OfferedQos.from_rclpy(profile))
         if self.undiscovered:
             # Wall clock: with use_sim_time, a node timer would not fire before /clock arrives.
             self.discovery_timer = self.create_timer(
-                DISCOVERY_PERIOD,
-                self.discover_topics,
-                clock=Clock(clock_type=ClockType.STEADY_TIME),
+                DISCOVERY_PERIOD, self.discover_topics, clock=steady
             )
             self.discover_topics()
         self.get_logger().info(
@@ -172,13 +201,16 @@ class RecorderNode(Node):
         """Add ``topic`` to the bag and subscribe to its serialised messages."""
         msg_type = message_class(type_name)  # first: a type not installed here adds no channel
         self.writer.add_topic(topic, type_name, offered)
-        self.counts[topic] = 0
+        self.counts[topic] = self.dropped[topic] = 0
         self.create_subscription(
             msg_type,
             topic,
             functools.partial(self.on_message, topic),
             receiving_qos(profile),
             raw=True,
+            event_callbacks=SubscriptionEventCallbacks(
+                message_lost=functools.partial(self.on_lost, topic)
+            ),
         )
 
     def discover_topics(self) -> None:
@@ -210,8 +242,13 @@ class RecorderNode(Node):
         if not self.undiscovered:
             self.discovery_timer.cancel()
 
+    def on_lost(self, topic: str, status) -> None:
+        """Count the messages of ``topic`` DDS reports lost (QoSMessageLostInfo)."""
+        self.dropped[topic] += status.total_count_change
+
     def on_message(self, topic: str, serialized: bytes) -> None:
         if self.finished.done():
+            self.dropped[topic] += 1  # after a write error, or once stopping
             return
         try:
             # time.time_ns() reads CLOCK_REALTIME, rcl's RCL_SYSTEM_TIME: what rosbag2 logs without
@@ -219,16 +256,54 @@ class RecorderNode(Node):
             # taking MessageInfo, so the rmw reception timestamp is not available here.)
             self.writer.write(topic, serialized, time.time_ns())
         except OSError as error:
+            self.dropped[topic] += 1
             self.fail(f'cannot write bag {self.output}: {error}; recording stopped')
             return
         self.counts[topic] += 1
+
+    def flush_due(self) -> None:
+        """Write the open chunk to the file once it is flush_period old (timer: when idle)."""
+        if self.finished.done():
+            return
+        try:
+            self.writer.flush_due()
+        except OSError as error:
+            self.fail(f'cannot write bag {self.output}: {error}; recording stopped')
+
+    def summary(self) -> str:
+        """Return what was recorded and dropped, per topic, in one line."""
+        return (
+            f'recorded {sum(self.counts.values())} messages to {self.output}: '
+            + ', '.join(f'{topic} {count}' for topic, count in self.counts.items())
+            + f'; dropped {sum(self.dropped.values())}'
+            + ''.join(f', {topic} {count}' for topic, count in self.dropped.items() if count)
+        )
+
+    def report_status(self) -> None:
+        """Publish the recorder's counts and drops on /diagnostics."""
+        dropped = sum(self.dropped.values())
+        level, message = (
+            (Diagnostics.ERROR, 'recording stopped')
+            if self.finished.done()
+            else (Diagnostics.WARN, f'{dropped} messages dropped')
+            if dropped
+            else (Diagnostics.OK, 'recording')
+        )
+        self.diagnostics.report(
+            level,
+            message,
+            output=self.output,
+            **{f'recorded {topic}': count for topic, count in self.counts.items()},
+            **{f'dropped {topic}': count for topic, count in self.dropped.items()},
+        )
 
     def fail(self, reason: str) -> None:
         """
         Log ``reason`` as an error, stop recording and end the node.
 
-        The node ends with a non-zero exit status.
+        The node ends with a non-zero exit status; ``failure`` keeps the first reason.
         """
+        self.failure = self.failure or reason
         self.get_logger().error(reason)
         end(self.finished, EXIT_WRITE_ERROR)
 
@@ -245,12 +320,9 @@ class RecorderNode(Node):
             self.writer.close()
         except OSError as error:
             self.fail(f'cannot finalise bag {self.output}: {error}')
-            return
         end(self.finished)
-        self.get_logger().info(
-            f'recorded {sum(self.counts.values())} messages to {self.output}: '
-            + ', '.join(f'{topic} {count}' for topic, count in self.counts.items())
-        )
+        dropped = any(self.dropped.values())
+        (self.get_logger().warning if dropped else self.get_logger().info)(self.summary())
 
     def destroy_node(self):
         self.close()

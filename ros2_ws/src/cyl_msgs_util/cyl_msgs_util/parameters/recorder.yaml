@@ -18,11 +18,19 @@ recorder:
   chunk_size:
     type: int
     description: >-
-      uncompressed MCAP chunk size [bytes]; a killed recorder loses the open chunk; default: 1048576
-      (bag_writer's)
+      uncompressed MCAP chunk size [bytes]; a chunk is written when full or flush_period old;
+      default: 1048576 (bag_writer's)
     read_only: true
     validation:
       gt_eq<>: [1]
+  flush_period:
+    type: double
+    description: >-
+      wall time after which the open chunk is written to the file [s]: a killed recorder loses the
+      open chunk, at most about this much; default: 0.5 (bag_writer's)
+    read_only: true
+    validation:
+      bounds<>: [0.001, 60.0]
   custom_data:
     type: string_array
     default_value: [""]
