@@ -13,7 +13,7 @@ import warnings
 
 from conftest import wire_cdr
 from cyl_control import analysis, report
-from cyl_control.analysis import analyze_bags, record_from_bag
+from cyl_control.analysis import analyze_bags, read_record, record_from_bag
 from cyl_control.experiments import PAPER_SERIES, run_spec_offline
 from cyl_control.report import paper_figures, run_figures, write_report
 from cyl_msgs_util import qos
@@ -196,12 +196,44 @@ def test_truncated_bag_is_analysed_up_to_its_last_complete_chunk(sign_bag, perio
     truncated = tmp_path / 'killed' / 'killed_0.mcap'
     truncated.parent.mkdir()
     truncated.write_bytes(data[: int(0.7 * len(data))])
-    with pytest.warns(TruncatedBagWarning) as caught:
-        analysed = record_from_bag(truncated.parent)
-    assert all(issubclass(warning.category, TruncatedBagWarning) for warning in caught)
+    with pytest.warns(UserWarning) as caught:
+        analysed, problems = read_record(truncated.parent)
+    assert any(issubclass(warning.category, TruncatedBagWarning) for warning in caught)
     count = len(analysed.time)
     assert 0.5 * len(record.time) < count < 0.75 * len(record.time)
     _assert_records_equal(analysed, _prefix(record, count))
+    last = (count - 1) * period_ns / 1e9
+    assert problems[0] == 'the bag is truncated (was its recorder killed?): complete chunks only'
+    assert re.fullmatch(
+        rf"ends at t = {last:g} s, before the run's end \(its desired points reach t = "
+        r'[0-9.]+ s\): at least [0-9]+ ticks missing',
+        problems[1],
+    )
+    assert len(problems) == 2
+    assert {str(warning.message) for warning in caught} >= {
+        f'{truncated.parent}: {problem}' for problem in problems
+    }
+
+
+@pytest.mark.parametrize(
+    'lost, problem',
+    [
+        (range(0, 280), r"starts at t = 0\.28 s, after the run's first tick \(t = 0\): 280 ticks "
+         'missing'),
+        (range(901, 1001), r"ends at t = 0\.9 s, before the run's end \(its desired points reach "
+         r't = 1 s\): at least 100 ticks missing'),
+    ],
+    ids=['late start', 'early end'],
+)
+def test_a_bag_that_misses_the_start_or_the_end_warns_and_is_marked(
+    paper_runs, period_ns, tmp_path, lost, problem
+):
+    record = paper_runs['pid'][0]
+    path = write_run_bag(tmp_path / 'pid', record, period_ns, skip_commands=lost)
+    with pytest.warns(analysis.IncompleteRecordingWarning, match=problem):
+        (row,) = analyze_bags([path])
+    assert re.fullmatch(problem, row['incomplete'])
+    assert row['rms_error'] == _without_ticks(record, lost).metrics()['rms_error']
 
 
 def test_torque_other_than_the_command_warns(paper_runs, period_ns, tmp_path):
@@ -238,6 +270,7 @@ def test_analyze_bags_rows(paper_runs, period_ns, sign_bag, tmp_path):
         dict.fromkeys(analysis.DESCRIPTION_KEYS)
         | {'name': 'pid_run', 'bag': str(pid_bag)}
         | pid_record.metrics()
+        | {'incomplete': None}
     )  # a bag without custom_data does not say what the run was
 
 

@@ -8,6 +8,12 @@ header.stamp = the stamp of the state it answers, effort = tau_k) and /desired
 dq_d, ddq_d). The messages are joined by stamp in integer nanoseconds: a tick is a state stamp that
 has both a command and a desired.
 
+A recording that misses part of its run says so: ``read_record`` warns (IncompleteRecordingWarning)
+and returns what the bag lacks when it is truncated (its recorder was killed), starts after the
+run's first tick (t = 0), skips ticks, or ends before the run's last tick (the last /desired point:
+the trajectory node publishes the run's points ahead, up to its end); ``analyze_bag`` puts it in
+the metrics row as ``incomplete``.
+
 Messages are deserialised as ``bag_reader.read_messages`` does, by rosbags'
 ``Typestore.deserialize_cdr`` with its built-in Jazzy type store, so neither rclpy nor the ROS
 message packages are needed. It was the fastest of the three on a 10 s, 1 kHz bag (10k states,
@@ -25,7 +31,7 @@ from pathlib import Path
 import warnings
 
 from cyl_msgs_util import interface
-from cyl_msgs_util.bag_reader import jazzy_typestore, read_bag
+from cyl_msgs_util.bag_reader import bag_info, jazzy_typestore, read_bag
 from cyl_sim.integrator import seconds
 import numpy as np
 import yaml
@@ -127,18 +133,47 @@ def _regular_steps(ticks: np.ndarray) -> np.ndarray:
     return steps == steps.min() if steps.size else np.zeros(0, dtype=bool)
 
 
-def _warn_gaps(path, ticks: np.ndarray, regular: np.ndarray) -> None:
-    """Warn when the joined ticks [ns] skip stamps."""
-    if regular.all():
-        return
+class IncompleteRecordingWarning(UserWarning):
+    """A bag does not hold its whole run: its metrics are those of the part recorded."""
+
+
+def _missing(span_ns: int, ticks: np.ndarray) -> str:
+    """Return how many ticks of the smallest spacing fit in ``span_ns``, as words."""
     steps = np.diff(ticks)
-    missing = int(np.sum(steps[~regular] // steps.min() - 1))
-    first_gap = int(ticks[np.flatnonzero(~regular)[0]])
-    warnings.warn(
-        f'{path}: {missing} ticks missing between t = {seconds(int(ticks[0])):g} s and '
-        f'{seconds(int(ticks[-1])):g} s (first gap after t = {seconds(first_gap):g} s); '
-        f'analysing the {ticks.size} complete ticks'
-    )
+    return f'{span_ns // int(steps.min())} ticks missing' if steps.size else 'ticks missing'
+
+
+def recording_problems(path, ticks: np.ndarray, regular: np.ndarray, run_end_ns: int) -> list:
+    """
+    Return what the recording of the joined ticks [ns] lacks, one sentence each.
+
+    ``run_end_ns`` is the last desired point: the run's last tick, or later when the run was cut
+    short.
+    """
+    problems = []
+    if bag_info(path)['truncated']:
+        problems.append('the bag is truncated (was its recorder killed?): complete chunks only')
+    if ticks[0] > 0:
+        problems.append(
+            f"starts at t = {seconds(int(ticks[0])):g} s, after the run's first tick (t = 0): "
+            + _missing(int(ticks[0]), ticks)
+        )
+    if not regular.all():
+        steps = np.diff(ticks)
+        missing = int(np.sum(steps[~regular] // steps.min() - 1))
+        first_gap = int(ticks[np.flatnonzero(~regular)[0]])
+        problems.append(
+            f'{missing} ticks missing between t = {seconds(int(ticks[0])):g} s and '
+            f'{seconds(int(ticks[-1])):g} s (first gap after t = {seconds(first_gap):g} s); '
+            f'analysing the {ticks.size} complete ticks'
+        )
+    if ticks[-1] < run_end_ns:
+        problems.append(
+            f"ends at t = {seconds(int(ticks[-1])):g} s, before the run's end (its desired points "
+            f'reach t = {seconds(run_end_ns):g} s): at least '
+            + _missing(run_end_ns - int(ticks[-1]), ticks)
+        )
+    return problems
 
 
 def _warn_unapplied(
@@ -163,13 +198,18 @@ def _warn_unapplied(
 
 
 def record_from_bag(path) -> RunRecord:
-    """
-    Return the RunRecord of a recorded run: a bag directory or ``.mcap`` file of our recorder.
+    """Return the RunRecord of ``read_record``."""
+    return read_record(path)[0]
 
-    Times are the tick stamps in s; q [rad, m, m], torques [N m, N, N]. Warns when ticks are
-    missing between the first and the last complete tick; a truncated bag (TruncatedBagWarning) is
-    analysed up to its last complete chunk. ValueError when no tick has a state, a command and a
-    desired.
+
+def read_record(path) -> tuple[RunRecord, list]:
+    """
+    Return the RunRecord of a recorded run and what its recording lacks (``recording_problems``).
+
+    ``path`` is a bag directory or ``.mcap`` file of our recorder. Times are the tick stamps in
+    s; q [rad, m, m], torques [N m, N, N]. Each problem is warned (IncompleteRecordingWarning); a
+    truncated bag (TruncatedBagWarning too) is analysed up to its last complete chunk. ValueError
+    when no tick has a state, a command and a desired.
     """
     messages = _read_topics(path)
     states = _joint_states(messages[interface.JOINT_STATES])
@@ -183,13 +223,15 @@ def record_from_bag(path) -> RunRecord:
         )
     ticks = np.array(tick_stamps, dtype=np.int64)
     regular = _regular_steps(ticks)
-    _warn_gaps(path, ticks, regular)
+    problems = recording_problems(path, ticks, regular, max(desired))
+    for problem in problems:
+        warnings.warn(f'{path}: {problem}', IncompleteRecordingWarning)
     q, dq, applied = (np.array(field) for field in zip(*(states[tick] for tick in tick_stamps)))
     q_d, dq_d, ddq_d = (np.array(field) for field in zip(*(desired[tick] for tick in tick_stamps)))
     tau = np.array([commands[tick][2] for tick in tick_stamps])
     _warn_unapplied(path, ticks, regular, tau, applied)
     time = np.array([seconds(tick) for tick in tick_stamps])
-    return RunRecord(time=time, q=q, dq=dq, q_d=q_d, dq_d=dq_d, ddq_d=ddq_d, tau=tau)
+    return RunRecord(time=time, q=q, dq=dq, q_d=q_d, dq_d=dq_d, ddq_d=ddq_d, tau=tau), problems
 
 
 def run_name(path) -> str:
@@ -225,15 +267,21 @@ def analyze_bag(path):
     """
     Return (record, metrics row) of one bag.
 
-    The row has DESCRIPTION_KEYS (from the bag, else None), name, bag and the metrics.
+    The row has DESCRIPTION_KEYS (from the bag, else None), name, bag, the metrics and
+    ``incomplete`` (``metrics_of_recording``).
     """
-    record = record_from_bag(path)
+    record, problems = read_record(path)
     row = (
         dict.fromkeys(DESCRIPTION_KEYS)
         | run_description(path)
         | {'name': run_name(path), 'bag': str(path)}
     )
-    return record, row | record.metrics()
+    return record, row | metrics_of_recording(record, problems)
+
+
+def metrics_of_recording(record: RunRecord, problems: list) -> dict:
+    """Return the record's metrics and ``incomplete``: None, or what the recording lacks."""
+    return record.metrics() | {'incomplete': '; '.join(problems) or None}
 
 
 def analyze_bags(paths) -> list[dict]:

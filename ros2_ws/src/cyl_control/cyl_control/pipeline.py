@@ -5,34 +5,52 @@ Recorded runs: ROS graph runs with the recorder, one bag per run, analysed back 
 graph, ``out_dir/bags/<run>/`` per run, then ``metrics.json`` (``bag`` relative to ``out_dir``),
 the ten figures and ``report.md``, all computed from the bags (or, offline, from the engine's
 records).
+
+A bag is recorded in ``out_dir/partial/<run>/`` and moved to ``out_dir/bags/<run>/`` (replacing a
+previous job's) only once its run has ended and the recorder has closed it without error, so an
+interrupted job leaves no bag under ``bags/`` that looks whole, and a rerun into the same
+``out_dir`` starts afresh. A recorder error (disk full) fails the run (RunFailed) within
+``PROGRESS_PERIOD`` s.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
+import os
 from pathlib import Path
+import shutil
 import sys
 import time
 
+from cyl_msgs_util import qos
+from cyl_msgs_util.node_support import spin_until
 from cyl_msgs_util.recorder_node import RecorderNode
+from cyl_sim.safety import RunFailed
 from rclpy.parameter import Parameter
 
-from .analysis import record_from_bag
+from .analysis import metrics_of_recording, read_record
 from .experiments import PAPER_SERIES, run_spec_offline, write_metrics
 from .graph import Graph
 from .report import paper_figures, write_report
 
 
-def recorder_factory(bag: Path, compression: str = 'zstd', custom_data: dict | None = None):
+DRAIN_TIMEOUT = 30.0  #: wall time for the recorder to take the run's last messages [s]
+
+
+def recorder_factory(
+    bag: Path, compression: str = 'zstd', custom_data: dict | None = None, made=None
+):
     """
     Return an ``extra_nodes`` entry for ``Graph``: a recorder writing ``bag``.
 
-    The recorder writes ``custom_data`` into the bag's metadata.
+    The recorder writes ``custom_data`` into the bag's metadata; ``made`` (a list), if given,
+    receives the recorder node.
     """
     pairs = [f'{key}={value}' for key, value in (custom_data or {}).items()] or ['']
 
     def make(context):
-        return RecorderNode(
+        recorder = RecorderNode(
             context=context,
             parameter_overrides=[
                 Parameter('output', value=str(bag)),
@@ -40,28 +58,91 @@ def recorder_factory(bag: Path, compression: str = 'zstd', custom_data: dict | N
                 Parameter('custom_data', value=pairs),
             ],
         )
+        if made is not None:
+            made.append(recorder)
+        return recorder
 
     return make
+
+
+def _check_recorder(recorder: RecorderNode) -> None:
+    """Raise RunFailed once the recorder has stopped with an error (it logged the reason)."""
+    if recorder.finished.done() and recorder.finished.result() != 0:
+        raise RunFailed(f'recorder failed: {recorder.failure}')
+
+
+def _drain(graph, recorder: RecorderNode) -> None:
+    """
+    Spin until the recorder holds every tick's state, clock and command.
+
+    In lockstep each of the run's ticks publishes one of each at least.
+    """
+    ticks = graph.scenario.num_ticks + 1
+    topics = (qos.JOINT_STATES, qos.CLOCK, qos.JOINT_COMMANDS)
+    spin_until(
+        graph.executor,
+        lambda: recorder.finished.done() or min(recorder.counts[t] for t in topics) >= ticks,
+        DRAIN_TIMEOUT,
+        period=0.01,
+    )
+
+
+def _record_run(spec, bag: Path, scenario_overrides, progress) -> None:
+    """Run ``spec`` through the graph with a recorder writing ``bag``; RunFailed on any error."""
+    scenario, controller = spec.build(scenario_overrides)
+    description = spec.describe(controller, scenario)
+    made = []
+    recorder = recorder_factory(
+        bag, custom_data={key: json.dumps(value) for key, value in description.items()}, made=made
+    )
+
+    def watch(tick, total):
+        _check_recorder(made[0])
+        if progress is not None:
+            progress(tick, total)
+
+    with Graph(
+        scenario, spec.controller, spec.overrides, extra_nodes=[recorder], collect=False
+    ) as graph:
+        graph.run(progress=watch)
+        _drain(graph, made[0])
+        _check_recorder(made[0])
+        made[0].close()
+    _check_recorder(made[0])
 
 
 def run_spec_recorded(spec, bag: Path, scenario_overrides: dict | None = None, progress=None):
     """
     Run ``spec`` through the graph with the recorder and analyse its bag.
 
-    Return (record read back from ``bag``, metrics row). The run's description
-    (``RunSpec.describe``) goes into the bag's custom_data as JSON values.
+    Return (record read back from ``bag``, metrics row with ``incomplete``). The run's
+    description (``RunSpec.describe``) goes into the bag's custom_data as JSON values. RunFailed
+    when the run or the recorder fails.
     """
+    _record_run(spec, bag, scenario_overrides, progress)
     scenario, controller = spec.build(scenario_overrides)
-    description = spec.describe(controller, scenario)
-    recorder = recorder_factory(
-        bag, custom_data={key: json.dumps(value) for key, value in description.items()}
-    )
-    with Graph(
-        scenario, spec.controller, spec.overrides, extra_nodes=[recorder], collect=False
-    ) as graph:
-        graph.run(progress=progress)
-    record = record_from_bag(bag)
-    return record, description | {'bag': str(bag)} | record.metrics()
+    record, problems = read_record(bag)
+    row = spec.describe(controller, scenario) | {'bag': str(bag)}
+    return record, row | metrics_of_recording(record, problems)
+
+
+def record_into_place(spec, out_dir: Path, scenario_overrides: dict | None = None):
+    """
+    Run ``run_spec_recorded`` into ``out_dir/partial/<run>``, then move the bag to its place.
+
+    Its place is ``out_dir/bags/<run>`` (a previous bag there is replaced); return (record, row)
+    with ``bag`` relative to ``out_dir``.
+    """
+    partial = out_dir / 'partial' / spec.name
+    shutil.rmtree(partial, ignore_errors=True)  # a bag left by an interrupted job
+    record, row = run_spec_recorded(spec, partial, scenario_overrides)
+    bag = out_dir / 'bags' / spec.name
+    bag.parent.mkdir(parents=True, exist_ok=True)
+    shutil.rmtree(bag, ignore_errors=True)
+    os.replace(partial, bag)
+    with contextlib.suppress(OSError):
+        partial.parent.rmdir()  # when it was the last one
+    return record, row | {'bag': str(bag.relative_to(out_dir))}
 
 
 def _say(text: str) -> None:
@@ -88,9 +169,7 @@ def paper(
         if offline:
             records[spec.name], row = run_spec_offline(spec, scenario_overrides)
         else:
-            bag = out_dir / 'bags' / spec.name
-            records[spec.name], row = run_spec_recorded(spec, bag, scenario_overrides)
-            row['bag'] = str(bag.relative_to(out_dir))
+            records[spec.name], row = record_into_place(spec, out_dir, scenario_overrides)
         rows.append(row)
         _say(
             f'[{index}/{len(specs)}] {spec.name} done in {time.monotonic() - run_started:.1f} s '
