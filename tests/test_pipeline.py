@@ -5,7 +5,13 @@ Graph + recorder -> bag -> analysis equals the offline engine; the paper job; CL
 """
 
 import json
+import resource
+import signal
+import subprocess
+import time
 
+from conftest import NodeProcess, VENV_BIN
+from cyl_control.analysis import read_record
 from cyl_control.cli import main
 from cyl_control.controllers import make_controller
 from cyl_control.engine import run_offline
@@ -42,6 +48,8 @@ def test_paper_job_writes_bags_figures_metrics_and_report(tmp_path, ros_domain, 
     assert [run['name'] for run in data['runs']] == [spec.name for spec in PAPER_SERIES]
     for run in data['runs']:
         assert (out / run['bag'] / 'metadata.yaml').is_file() and not run['bag'].startswith('/')
+        assert run['incomplete'] is None
+    assert not (out / 'partial').exists()
     figures = sorted(p.name for p in out.glob('fig*.png'))
     assert (
         len(figures) == 10 and figures[0].startswith('fig01_') and figures[-1].startswith('fig10_')
@@ -68,3 +76,96 @@ def test_analyze_and_replay_refuse_a_missing_bag(tmp_path, capsys):
     assert 'no bag at' in capsys.readouterr().err
     assert main(['replay', str(tmp_path / 'nope'), '--rate', '0']) == 2
     assert '--rate must be positive' in capsys.readouterr().err
+
+
+def cyl_process(tmp_path, *arguments, **popen_options):
+    """Start ``cyl`` with its output in a file (returned with the process)."""
+    log = tmp_path / f'cyl-{time.monotonic_ns()}.log'
+    with open(log, 'w') as stream:
+        process = subprocess.Popen(
+            [str(VENV_BIN / 'cyl'), *arguments],
+            stdout=stream,
+            stderr=subprocess.STDOUT,
+            text=True,
+            cwd=tmp_path,
+            **popen_options,
+        )
+    return process, log
+
+
+def test_a_recorder_write_error_fails_the_paper_job_in_one_line(tmp_path, ros_domain):
+    limit = 64 * 1024  # bytes per file (RLIMIT_FSIZE): the first bag does not fit
+
+    def limit_file_size():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit))
+
+    process, log = cyl_process(
+        tmp_path, 'paper', '--duration', '3', '--out', 'out', preexec_fn=limit_file_size
+    )
+    assert process.wait(timeout=300) == 1, log.read_text()
+    last = log.read_text().strip().splitlines()[-1]
+    assert last.startswith('cyl: run failed: recorder failed: cannot write bag out/partial/')
+    assert 'Traceback' not in log.read_text()
+    assert not (tmp_path / 'out' / 'bags').exists()  # no bag in place, no metrics
+    assert not (tmp_path / 'out' / 'metrics.json').exists()
+
+
+def test_an_interrupted_paper_job_leaves_no_whole_bag_and_a_rerun_completes(
+    tmp_path, ros_domain, capfd
+):
+    out = tmp_path / 'out'
+    process, log = cyl_process(tmp_path, 'paper', '--duration', '0.3', '--out', 'out')
+    deadline = time.monotonic() + 120
+    while len(list((out / 'bags').glob('*'))) < 2 and process.poll() is None:
+        assert time.monotonic() < deadline, log.read_text()
+        time.sleep(0.05)
+    process.send_signal(signal.SIGINT)  # during the third run (or the close of the second)
+    assert process.wait(timeout=60) == 130, log.read_text()
+    placed = sorted(path.name for path in (out / 'bags').iterdir())
+    names = [spec.name for spec in PAPER_SERIES]
+    assert placed == sorted(names[: len(placed)]) and len(placed) < len(names)
+    assert not (out / 'metrics.json').exists()
+
+    assert main(['paper', '--duration', '0.3', '--out', str(out)]) == 0  # over the old bags
+    capfd.readouterr()
+    data = json.loads((out / 'metrics.json').read_text())
+    assert [run['name'] for run in data['runs']] == names
+    assert sorted(path.name for path in (out / 'bags').iterdir()) == sorted(names)
+    assert not (out / 'partial').exists()
+    assert all(run['incomplete'] is None for run in data['runs'])
+
+
+def record_the_readme_recipe(tmp_path, wait_for_subscribers: int):
+    """
+    Run the README's recipe: recorder, controller, trajectory, then the plant, as processes.
+
+    The plant waits for ``wait_for_subscribers`` on /joint_states; the run is 1 s. Return the bag
+    and the processes' logs.
+    """
+    params = tmp_path / 'params.yaml'
+    params.write_text('/**:\n  ros__parameters:\n    duration: 1.0\n')
+    args = ['--ros-args', '--params-file', str(params)]
+    bag, wait = tmp_path / 'bag', 'wait_for_subscribers'
+    recorder = NodeProcess(tmp_path, 'cyl_msgs_util', 'recorder', *args, '-p', f'output:={bag}')
+    others = [
+        NodeProcess(tmp_path, 'cyl_control', 'robust_controller', *args),
+        NodeProcess(tmp_path, 'cyl_sim', 'trajectory', *args),
+        NodeProcess(tmp_path, 'cyl_sim', 'plant', *args, '-p', f'{wait}:={wait_for_subscribers}'),
+    ]
+    processes = [recorder, *others]
+    try:
+        others[-1].process.wait(timeout=120)
+        recorder.stop(timeout=30)  # SIGINT: the recorder finalises the bag
+    finally:
+        for process in processes:
+            process.stop()
+    logs = ''.join(process.output() for process in processes)
+    assert others[-1].process.returncode == 0 and recorder.process.returncode == 0, logs
+    return bag, logs
+
+
+def test_the_readme_recipe_with_a_recorder_records_the_whole_run(tmp_path, ros_domain):
+    bag, logs = record_the_readme_recipe(tmp_path, wait_for_subscribers=2)
+    record, problems = read_record(bag)
+    assert problems == [], logs
+    assert len(record.time) == 1001 and record.time[0] == 0.0 and record.time[-1] == 1.0
