@@ -14,6 +14,7 @@ from cyl_control.engine import run_offline
 from cyl_control.graph import Graph, isolated_context, run_graph
 from cyl_msgs_util import qos
 from cyl_msgs_util.node_support import ConfigurationError
+from cyl_sim.safety import RunFailed
 import numpy as np
 import pytest
 import rclpy
@@ -218,3 +219,13 @@ def test_help_lists_the_parameters_with_descriptions(
     (index,) = [i for i, line in enumerate(lines) if line.startswith(f'  {parameter} = ')]
     assert lines[index + 1].strip()  # its description
     assert list(tmp_path.iterdir()) == []  # nothing left behind (no bag from the recorder)
+
+
+def test_a_graph_run_reports_progress_and_stops_at_its_timeout_while_it_progresses(
+    paper, ros_domain
+):
+    reports = []
+    with pytest.raises(RunFailed, match='did not finish within 1 s'):
+        run_graph(short(paper, 30.0), 'pid', timeout=1.0, domain_id=ros_domain,
+                  progress=lambda tick, ticks: reports.append(tick))
+    assert reports and 0 < reports[-1] < 30_000 and reports == sorted(reports)

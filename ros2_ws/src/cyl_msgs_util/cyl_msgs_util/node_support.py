@@ -33,6 +33,7 @@ from rcl_interfaces.msg import (
 )
 import rclpy
 import rclpy.context
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -297,12 +298,38 @@ def spin_until(
         if not executor.context.ok() or (deadline is not None and time.monotonic() > deadline):
             return False
         if future is not None:
-            executor.spin_until_future_complete(future, timeout_sec=period)
+            _spin_for(executor, future, period)
         else:
             executor.spin_once(timeout_sec=period)
         if every is not None:
             every()
     return True
+
+
+def _spin_for(executor, future: Future, period: float) -> None:
+    """
+    Spin ``executor`` in C++ until ``future`` completes or ``period`` s of wall time pass.
+
+    The EventsExecutor checks its own timeout only when no event is pending, which a lockstep run
+    never lets happen; a wall timer's callback wakes it instead.
+    """
+    wake = Future()
+
+    def set_wake(*_):
+        if not wake.done():
+            wake.set_result(None)
+
+    nodes = executor.get_nodes()
+    if not nodes:  # nothing to spin, nothing to wake it
+        executor.spin_until_future_complete(future, timeout_sec=period)
+        return
+    node = nodes[0]
+    timer = node.create_timer(period, set_wake, clock=Clock(clock_type=ClockType.STEADY_TIME))
+    future.add_done_callback(set_wake)
+    try:
+        executor.spin_until_future_complete(wake, timeout_sec=period)
+    finally:
+        node.destroy_timer(timer)
 
 
 def end(finished: Future, status: int = 0) -> None:
