@@ -32,8 +32,8 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 import rclpy
-import rclpy.context
 from rclpy.clock import Clock, ClockType
+import rclpy.context
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
