@@ -685,3 +685,24 @@ def test_reindex_refuses_what_is_not_a_bag_in_one_line(tmp_path, capsys):
     assert capsys.readouterr().err.strip() == (
         f'cyl: error: {tmp_path / "empty"}: expected one .mcap file, found 0'
     )
+
+
+def test_a_recorder_of_a_run_leaves_another_run_s_messages_out_and_counts_them(graph, tmp_path):
+    recorder = graph.add(RecorderNode, output=str(tmp_path / 'bag'), run_id='mine')
+    node = graph.add(Node, 'two_runs')
+    states = node.create_publisher(JointState, qos.JOINT_STATES, qos.CONTROL_QOS)
+    commands = node.create_publisher(JointState, qos.JOINT_COMMANDS, qos.CONTROL_QOS)
+    graph.spin_until(lambda: states.get_subscription_count() and commands.get_subscription_count())
+    for k in range(200):
+        run_id = 'mine' if k % 2 else 'other'
+        states.publish(joint_state_msg(k * PERIOD_NS, [0.1] * 3, [0.0] * 3, run_id=run_id))
+        commands.publish(joint_state_msg(k * PERIOD_NS, effort=[1.0] * 3, run_id=run_id))
+    graph.spin_until(lambda: recorder.counts[qos.JOINT_STATES] + recorder.counts[
+        qos.JOINT_COMMANDS] + sum(recorder.foreign.values()) == 400)
+    recorder.close()
+    assert recorder.foreign == {qos.JOINT_STATES: 100, qos.JOINT_COMMANDS: 100}
+    for topic in (qos.JOINT_STATES, qos.JOINT_COMMANDS):
+        frames = [message.header.frame_id for _, message, _ in read_messages(tmp_path / 'bag',
+                                                                             [topic])]
+        assert frames == ['mine'] * 100
+        assert stamps(tmp_path / 'bag', topic) == [k * PERIOD_NS for k in range(1, 200, 2)]

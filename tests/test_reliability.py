@@ -96,7 +96,9 @@ def test_a_controller_that_never_answers_stops_the_lockstep_plant_with_status_1(
         timeout=60,
     )
     assert result.returncode == 1
-    assert 'no command answered the state at t = 0 s within 1 s' in result.stderr + result.stdout
+    output = result.stderr + result.stdout
+    assert 'no command answered the state at t = 0 s within 1 s' in output
+    assert 'commands refused in the run: none' in output
     assert time.monotonic() - started < 30
 
 
