@@ -53,7 +53,9 @@ SECTIONS = (
 #: key -> (comparison, target) of the issue
 TARGETS = {
     'graph_rtf_composed_recorder': 10.0,
+    'graph_rtf_composed': 12.0,
     'graph_rtf_multiprocess': 3.0,
+    'graph_steps_fraction_of_raw_pingpong': 0.4,
     'offline_rtf': 50.0,
     'batch_plant_steps_per_s': 5e6,
 }
@@ -68,8 +70,12 @@ DESCRIPTIONS = {
     'pingpong_roundtrips_per_s_single_threaded': 'two-node JointState round trips per s, '
                                                  'SingleThreadedExecutor',
     'pingpong_roundtrips_per_s_events': 'two-node JointState round trips per s, EventsExecutor',
+    'pingpong_roundtrips_per_s_raw': 'two-node JointState round trips per s, EventsExecutor, '
+                                     'raw subscriptions republishing bytes',
     'graph_steps_fraction_of_pingpong': 'graph_rtf_composed steps/s / '
                                         'pingpong_roundtrips_per_s_events',
+    'graph_steps_fraction_of_raw_pingpong': 'graph_rtf_composed steps/s / '
+                                            'pingpong_roundtrips_per_s_raw',
     'offline_rtf': 'offline engine, 10 s paper run, robust linear: simulated s per wall s',
     'offline_vs_solve_ivp_speedup': 'wall time of the solve_ivp closed loop / wall time of the '
                                     'offline engine',
@@ -360,7 +366,13 @@ def bench_batch(args, results, samples):
 
 
 def pingpong(kind: str, roundtrips: int, domain: int) -> float:
-    """Round trips per second of a JointState between two nodes of one process on one executor."""
+    """
+    Round trips per second of a JointState between two nodes of one process on one executor.
+
+    ``kind``: ``single_threaded`` or ``events`` (typed messages on that executor), or ``raw``
+    (EventsExecutor, raw subscriptions republishing the bytes they take: the ceiling of a graph
+    that never builds a message).
+    """
     from cyl_msgs_util.conversions import joint_state_msg
     from cyl_msgs_util import qos
     import rclpy
@@ -383,8 +395,11 @@ def pingpong(kind: str, roundtrips: int, domain: int) -> float:
             if count[0] < roundtrips:
                 to_pong.publish(msg)
 
-        pong.create_subscription(JointState, '/bench/ping', to_ping.publish, qos.CONTROL_QOS)
-        ping.create_subscription(JointState, '/bench/pong', on_pong, qos.CONTROL_QOS)
+        raw = kind == 'raw'
+        pong.create_subscription(
+            JointState, '/bench/ping', to_ping.publish, qos.CONTROL_QOS, raw=raw
+        )
+        ping.create_subscription(JointState, '/bench/pong', on_pong, qos.CONTROL_QOS, raw=raw)
         executor = (SingleThreadedExecutor if kind == 'single_threaded' else EventsExecutor)(
             context=context
         )
@@ -411,13 +426,14 @@ def pingpong(kind: str, roundtrips: int, domain: int) -> float:
 
 
 def bench_pingpong(args, results, samples, domains):
-    rates = {'single_threaded': [], 'events': []}
+    rates = {'single_threaded': [], 'events': [], 'raw': []}
     for r in range(args.repeats):
         for kind in rates:
             rates[kind].append(pingpong(kind, args.roundtrips, domains.take()))
         say(
             f'pingpong {r + 1}/{args.repeats}: single-threaded '
-            f'{rates["single_threaded"][-1]:.0f}/s, events {rates["events"][-1]:.0f}/s'
+            f'{rates["single_threaded"][-1]:.0f}/s, events {rates["events"][-1]:.0f}/s, raw '
+            f'{rates["raw"][-1]:.0f}/s'
         )
     for kind, values in rates.items():
         results[f'pingpong_roundtrips_per_s_{kind}'] = median(values)
@@ -592,10 +608,11 @@ def bench_graph(args, results, samples, domains):
         'recorder_rtf_none': median(rtf_by_compression['none']),
         'max_deviation_from_offline_engine': deviation,
     }
-    if 'pingpong_roundtrips_per_s_events' in results:
-        results['graph_steps_fraction_of_pingpong'] = (
-            steps / results['pingpong_roundtrips_per_s_events']
-        )
+    for kind, key in (('events', 'pingpong'), ('raw', 'raw_pingpong')):
+        if f'pingpong_roundtrips_per_s_{kind}' in results:
+            results[f'graph_steps_fraction_of_{key}'] = (
+                steps / results[f'pingpong_roundtrips_per_s_{kind}']
+            )
     samples['graph_rtf_composed'], samples['graph_rtf_composed_recorder'] = (
         rtf['composed'],
         rtf['composed_recorder'],
@@ -882,7 +899,9 @@ def flat_rows(results: dict) -> list:
         'graph_rtf_multiprocess',
         'pingpong_roundtrips_per_s_single_threaded',
         'pingpong_roundtrips_per_s_events',
+        'pingpong_roundtrips_per_s_raw',
         'graph_steps_fraction_of_pingpong',
+        'graph_steps_fraction_of_raw_pingpong',
         'offline_rtf',
         'offline_vs_solve_ivp_speedup',
         'offline_max_error',

@@ -9,11 +9,17 @@ every other shape decodes to None.
 import struct
 
 from conftest import wire_cdr
-from cyl_msgs_util.conversions import clock_msg, joint_state_msg
+from cyl_msgs_util.conversions import (
+    clock_msg,
+    desired_points,
+    desired_window_msg,
+    joint_state_msg,
+)
 from cyl_msgs_util.interface import JOINT_NAMES
-from cyl_msgs_util.wire import ClockCodec, JointStateCodec, Shape
+from cyl_msgs_util.wire import ClockCodec, DesiredWindowCodec, JointStateCodec, Shape
 from hypothesis import given, settings
 from hypothesis import strategies as st
+import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 from sensor_msgs.msg import JointState
@@ -82,3 +88,30 @@ def test_a_type_with_fields_the_codec_cannot_lay_out_is_refused_at_compile_time(
     with pytest.raises(TypeError, match='no CDR layout'):
         Shape(type('Odd', (), {
             'get_fields_and_field_types': staticmethod(lambda: {'w': 'wstring'}), 'w': ''})())
+
+
+@settings(max_examples=60, deadline=None)
+@given(stamps, st.integers(1, 10**7), st.lists(st.tuples(triples, triples, triples), max_size=12),
+       run_ids)
+def test_desired_windows_are_rosbags_bytes_and_decode_as_deserialised(start, period, points,
+                                                                      run_id):
+    samples = [tuple(np.array(values) for values in point) for point in points]
+    codec = DesiredWindowCodec(run_id, JOINT_NAMES)
+    message = desired_window_msg(start, period, samples, run_id)
+    assert codec.encode(start, period, samples) == wire_cdr(message)
+    decoded = codec.decode(serialize_message(message))
+    expected = list(desired_points(message))
+    assert [point[0] for point in decoded] == [point[0] for point in expected]
+    assert [bits(np.concatenate(point[1:])) for point in decoded] == [
+        bits(np.concatenate(point[1:])) for point in expected]
+    assert DesiredWindowCodec(run_id + 'x', JOINT_NAMES).decode(wire_cdr(message)) is None
+    reordered = desired_window_msg(start, period, samples, run_id)
+    reordered.joint_names = ['joint2', 'joint1', 'joint3']
+    assert codec.decode(wire_cdr(reordered)) is None
+
+
+def test_a_desired_window_whose_count_its_bytes_cannot_hold_is_refused_before_compiling():
+    codec = DesiredWindowCodec('', JOINT_NAMES)
+    data = bytearray(codec.encode(0, 1, [(np.zeros(3),) * 3]))
+    data[codec._count_at:codec._count_at + 4] = struct.pack('<I', 2**31)
+    assert codec.decode(bytes(data)) is None and set(codec._shapes) == {0, 1}

@@ -39,7 +39,7 @@ from cyl_msgs_util.node_support import (
     run_node,
 )
 from cyl_msgs_util.parameters import package_schema
-from cyl_msgs_util.wire import JointStateCodec
+from cyl_msgs_util.wire import DesiredWindowCodec, JointStateCodec
 from cyl_sim.integrator import seconds
 from cyl_sim.scenario_parameters import declare_scenario
 import numpy as np
@@ -70,6 +70,7 @@ class ControllerNode(Node):
         self.run_id = declare_run_id(self)
         self.state_codec = JointStateCodec(self.run_id, JOINT_NAMES)
         self.command_codec = JointStateCodec(self.run_id, JOINT_NAMES, (0, 0, 3))
+        self.desired_codec = DesiredWindowCodec(self.run_id, JOINT_NAMES)
         self.refused = Counter()  #: messages refused, by topic (another run's, or malformed)
         self.reported_refusals = 0
         self.desired = DesiredBuffer(round(1e9 * self.settings.desired_tolerance))
@@ -93,7 +94,11 @@ class ControllerNode(Node):
             raw=True,
         )
         self.create_subscription(
-            JointTrajectory, qos.DESIRED, guarded(self, self.on_desired), qos.DESIRED_QOS
+            JointTrajectory,
+            qos.DESIRED,
+            guarded(self, self.on_serialized_desired),
+            qos.DESIRED_QOS,
+            raw=True,
         )
         self.create_timer(
             1.0, guarded(self, self.report_refusals), clock=Clock(clock_type=ClockType.STEADY_TIME)
@@ -150,11 +155,33 @@ class ControllerNode(Node):
         self.controller_name = name
         return SetParametersResult(successful=True)
 
+    def on_serialized_desired(self, data: bytes) -> None:
+        """
+        Store a serialized /desired window of this run; refuse (count) any other.
+
+        A window in the graph's own shape (``cyl_msgs_util.wire``) is read without message
+        objects; any other is deserialised when its header names this run.
+        """
+        points = self.desired_codec.decode(data)
+        if points is None:
+            try:
+                of_this_run = header_of(data)[1] == self.run_id
+                msg = deserialize_message(data, JointTrajectory) if of_this_run else None
+            except (ValueError, RuntimeError):  # bytes that are no JointTrajectory
+                msg = None
+            if msg is None:
+                self.refused[qos.DESIRED] += 1
+                return
+            return self.on_desired(msg)
+        self.store_desired(points)
+
     def on_desired(self, msg: JointTrajectory) -> None:
-        if msg.header.frame_id != self.run_id:
-            self.refused[qos.DESIRED] += 1
-            return
-        for stamp, q_d, dq_d, ddq_d in desired_points(msg):
+        """Store the points of a /desired message of this run."""
+        self.store_desired(desired_points(msg))
+
+    def store_desired(self, points) -> None:
+        """Store desired points [(stamp, q_d, dq_d, ddq_d)]; answer a state waiting for them."""
+        for stamp, q_d, dq_d, ddq_d in points:
             self.desired.add(stamp, q_d, dq_d, ddq_d)
         if self.pending_state is not None:
             self.answer(*self.pending_state)

@@ -19,7 +19,7 @@ from cyl_msgs_util import qos
 from cyl_msgs_util.conversions import desired_points, joint_state_arrays
 from cyl_msgs_util.interface import header_of, JOINT_NAMES
 from cyl_msgs_util.node_support import init, keep_discovery_on_this_host, spin_until
-from cyl_msgs_util.wire import JointStateCodec
+from cyl_msgs_util.wire import DesiredWindowCodec, JointStateCodec
 from cyl_sim.plant_node import PlantNode
 from cyl_sim.safety import RunFailed
 from cyl_sim.scenario_parameters import scenario_parameters
@@ -42,13 +42,15 @@ class Collector(Node):
     """
     Gathers every tick's state, desired and command of run ``run_id`` into arrays by tick.
 
-    States and commands in the graph's own shape (``cyl_msgs_util.wire``) are decoded without a
-    message object; others of this run are deserialised, another run's are dropped unread.
+    States, commands and desired windows in the graph's own shape (``cyl_msgs_util.wire``) are
+    decoded without message objects; others of this run are deserialised, another run's are
+    dropped unread.
     """
 
     def __init__(self, scenario, run_id: str = '', **node_options):
         super().__init__('collector', **node_options)
         self.run_id = run_id
+        self.desired_codec = DesiredWindowCodec(run_id, JOINT_NAMES)
         self.period_ns = scenario.period_ns
         count = scenario.num_ticks + 1
         self.arrays = {
@@ -103,9 +105,12 @@ class Collector(Node):
             self.arrays['tau'][tick] = effort
 
     def on_desired(self, data: bytes):
-        if header_of(data)[1] != self.run_id:
-            return
-        for stamp, q_d, dq_d, ddq_d in desired_points(deserialize_message(data, JointTrajectory)):
+        points = self.desired_codec.decode(data)
+        if points is None:
+            if header_of(data)[1] != self.run_id:
+                return
+            points = desired_points(deserialize_message(data, JointTrajectory))
+        for stamp, q_d, dq_d, ddq_d in points:
             if (tick := self._tick(stamp)) is not None:
                 self.arrays['q_d'][tick], self.arrays['dq_d'][tick], self.arrays['ddq_d'][tick] = (
                     q_d,

@@ -181,3 +181,67 @@ class ClockCodec:
     def encode(self, stamp: int) -> bytes:
         """Return the serialized Clock at ``stamp`` [ns]."""
         return self.shape.pack(split_stamp(stamp))
+
+
+class DesiredWindowCodec:
+    """
+    Encode and decode the /desired windows of one run (trajectory_msgs/JointTrajectory).
+
+    A window holds one point per control tick, each with positions, velocities and accelerations
+    of joint1..3, no efforts, and its time from the window's stamp. A layout is compiled per
+    number of points (a run has two or three: full windows and the last). ``decode`` returns the
+    points as (stamp [ns], q_d, dq_d, ddq_d) with numpy arrays, None for another shape.
+    """
+
+    POINT_VALUES = 11  #: 3 positions, 3 velocities, 3 accelerations, time_from_start sec, nanosec
+
+    def __init__(self, run_id: str, names):
+        self.run_id, self.names = run_id, list(names)
+        self._shapes = {}
+        self._count_at = self._shape(0).size - 4  # where the number of points is
+
+    def _shape(self, points: int) -> Shape:
+        if points not in self._shapes:
+            if len(self._shapes) >= 8:  # windows of many lengths (not the graph's): keep 8
+                self._shapes = {0: self._shapes[0]}
+            from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+            example = JointTrajectory(joint_names=self.names)
+            example.header.frame_id = self.run_id
+            example.points = [
+                JointTrajectoryPoint(positions=[0.0] * 3, velocities=[0.0] * 3,
+                                     accelerations=[0.0] * 3)
+                for _ in range(points)
+            ]
+            self._shapes[points] = Shape(example)
+        return self._shapes[points]
+
+    def encode(self, start: int, period: int, samples) -> bytes:
+        """
+        Return the serialized window stamped ``start`` [ns], one point per ``period`` [ns].
+
+        ``samples``: (q_d, dq_d, ddq_d) per point.
+        """
+        values = [*split_stamp(start)]
+        for index, (q_d, dq_d, ddq_d) in enumerate(samples):
+            values += [*q_d, *dq_d, *ddq_d, *split_stamp(index * period)]
+        return self._shape(len(samples)).pack(values)
+
+    def decode(self, data: bytes):
+        """Return the window's points [(stamp, q_d, dq_d, ddq_d)], None for another shape."""
+        if len(data) < self._count_at + 4:
+            return None
+        (points,) = struct.unpack_from('<I', data, self._count_at)
+        if len(data) < self._count_at + 4 + 80 * points:  # a count no window of data can hold
+            return None
+        values = self._shape(points).unpack(data)
+        if values is None:
+            return None
+        import numpy as np
+
+        start = values[0] * NS_PER_S + values[1]
+        table = np.array(values[2:], dtype=float).reshape(points, self.POINT_VALUES)
+        stamps = start + table[:, 9].astype(np.int64) * NS_PER_S + table[:, 10].astype(np.int64)
+        return [
+            (int(stamp), row[0:3], row[3:6], row[6:9]) for stamp, row in zip(stamps, table)
+        ]

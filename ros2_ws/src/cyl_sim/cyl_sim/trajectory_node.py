@@ -2,7 +2,7 @@
 ``trajectory``: publishes the desired q_d, dq_d, ddq_d on /desired.
 
 The messages are trajectory_msgs/JointTrajectory, stamped with the run's ``run_id`` as
-header.frame_id.
+header.frame_id and written as bytes (``cyl_msgs_util.wire``).
 
 The desired does not depend on the state, so the node publishes it ahead in windows of ``window``
 points, one per control tick. It follows its run's simulation time through the stamps of the run's
@@ -15,10 +15,10 @@ window is 0.5 s of simulation time).
 from __future__ import annotations
 
 from cyl_msgs_util import qos
-from cyl_msgs_util.conversions import desired_window_msg
-from cyl_msgs_util.interface import header_of
+from cyl_msgs_util.interface import header_of, JOINT_NAMES
 from cyl_msgs_util.node_support import declare_run_id, declare_settings, end, guarded, run_node
 from cyl_msgs_util.parameters import package_schema
+from cyl_msgs_util.wire import DesiredWindowCodec
 from rclpy.node import Node
 from rclpy.task import Future
 from sensor_msgs.msg import JointState
@@ -39,6 +39,7 @@ class TrajectoryNode(Node):
         self.scenario = declare_scenario(self)
         self.settings = declare_settings(self, TRAJECTORY_PARAMETERS)
         self.run_id = declare_run_id(self)
+        self.codec = DesiredWindowCodec(self.run_id, JOINT_NAMES)
         self.publisher = self.create_publisher(JointTrajectory, qos.DESIRED, qos.DESIRED_QOS)
         self.next_tick = 0
         self.finished = Future()  #: completes once the run's last point is published and due
@@ -61,11 +62,10 @@ class TrajectoryNode(Node):
         ticks = range(self.next_tick, min(self.next_tick + self.settings.window, last + 1))
         sample = self.scenario.trajectory.sample
         self.publisher.publish(
-            desired_window_msg(
+            self.codec.encode(
                 self.next_tick * period_ns,
                 period_ns,
                 [sample(seconds(k * period_ns)) for k in ticks],
-                self.run_id,
             )
         )
         self.next_tick = ticks.stop
