@@ -14,6 +14,7 @@ import math
 import os
 import resource
 import signal
+import statistics
 import struct
 import subprocess
 import sys
@@ -354,11 +355,17 @@ def test_player_republishes_every_message_in_order_with_its_timing_and_stamps(gr
         for topic, message, _ in received
         if topic == qos.JOINT_STATES
     ] == [k * PERIOD_NS for k in range(count)]
-    # Wall time from the first message: the recorded one divided by rate (about 100 ms to the
-    # last), within the 1 ms player tick and scheduling delays.
-    for index in (len(stored) // 2, -1):
-        replayed_ns = received[index][2] - received[0][2]
-        assert abs(replayed_ns - (stored[index][1] - stored[0][1]) / rate) < 15e6
+    # Wall time between messages: the recorded one divided by rate (about 50 ms from the first
+    # to the last), within the 1 ms player tick. A scheduling pause of the machine delays the
+    # messages due meanwhile (they then go out at once) and a late first message shifts the rest:
+    # so most, not all, keep their time about the typical offset.
+    lateness = [
+        (received[index][2] - received[0][2]) - (stored[index][1] - stored[0][1]) / rate
+        for index in range(len(stored))
+    ]
+    typical = statistics.median(lateness)
+    on_time = sum(abs(late - typical) < 5e6 for late in lateness)
+    assert on_time >= 0.8 * len(lateness), sorted(lateness)
     # A node on simulation time follows the bag's /clock (its time source has a subscription of its
     # own).
     graph.spin_until(
