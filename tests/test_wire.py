@@ -16,7 +16,13 @@ from cyl_msgs_util.conversions import (
     joint_state_msg,
 )
 from cyl_msgs_util.interface import JOINT_NAMES
-from cyl_msgs_util.wire import ClockCodec, DesiredWindowCodec, JointStateCodec, Shape
+from cyl_msgs_util.wire import (
+    ClockCodec,
+    DesiredWindowCodec,
+    JointStateCodec,
+    Shape,
+    window_shape,
+)
 from hypothesis import given, settings
 from hypothesis import strategies as st
 import numpy as np
@@ -113,5 +119,6 @@ def test_desired_windows_are_rosbags_bytes_and_decode_as_deserialised(start, per
 def test_a_desired_window_whose_count_its_bytes_cannot_hold_is_refused_before_compiling():
     codec = DesiredWindowCodec('', JOINT_NAMES)
     data = bytearray(codec.encode(0, 1, [(np.zeros(3),) * 3]))
+    compiled = window_shape.cache_info().misses
     data[codec._count_at:codec._count_at + 4] = struct.pack('<I', 2**31)
-    assert codec.decode(bytes(data)) is None and set(codec._shapes) == {0, 1}
+    assert codec.decode(bytes(data)) is None and window_shape.cache_info().misses == compiled

@@ -34,7 +34,6 @@ from cyl_msgs_util.node_support import (
     declare_settings,
     Diagnostics,
     guarded,
-    on_sim_time,
     publishers_of,
     run_node,
 )
@@ -63,7 +62,7 @@ class ControllerNode(Node):
     """Computes one torque command per state message with the hosted controller."""
 
     def __init__(self, controller: str = 'robust', node_name: str | None = None, **node_options):
-        super().__init__(node_name or f'{controller}_controller', **on_sim_time(node_options))
+        super().__init__(node_name or f'{controller}_controller', **node_options)
         self.scenario = declare_scenario(self)
         self.settings = declare_settings(self, CONTROLLER_NODE_PARAMETERS, controller=controller)
         self.controller_name = self.settings.controller

@@ -151,7 +151,8 @@ def wait_for_discovery(executor, nodes, deadline: float) -> None:
     """
     Spin until every graph-topic publisher and subscription of ``nodes`` is matched.
 
-    Waiting for the matches means nothing published is lost.
+    Waiting for the matches means nothing published is lost. The plant's /clock publisher is the
+    exception: no node of the graph needs it (a recorder's /clock subscription is waited for).
     """
 
     def unmatched():
@@ -164,7 +165,7 @@ def wait_for_discovery(executor, nodes, deadline: float) -> None:
                     yield subscription.topic_name
             for publisher in node.publishers:
                 if (
-                    publisher.topic_name in GRAPH_TOPICS
+                    publisher.topic_name in GRAPH_TOPICS - {qos.CLOCK}  # /clock may go unheard
                     and publisher.get_subscription_count() == 0
                 ):
                     yield publisher.topic_name

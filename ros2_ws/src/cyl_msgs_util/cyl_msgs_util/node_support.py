@@ -108,18 +108,6 @@ def resolved_topics(node, names, parameter: str = 'topics') -> list:
     return list(dict.fromkeys(topics))
 
 
-def on_sim_time(node_options: dict) -> dict:
-    """
-    Return ``node_options`` with ``use_sim_time`` true unless the caller's overrides set it.
-
-    Every node but the plant, the clock's source, runs on simulation time.
-    """
-    overrides = list(node_options.get('parameter_overrides', []))
-    return node_options | {
-        'parameter_overrides': [RosParameter('use_sim_time', value=True)] + overrides
-    }
-
-
 def descriptor(spec: ParameterSpec) -> ParameterDescriptor:
     """
     Return the ParameterDescriptor of ``spec``.

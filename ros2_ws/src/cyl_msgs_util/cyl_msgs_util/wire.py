@@ -14,6 +14,7 @@ decode (None): the caller deserialises them in full and handles them as before.
 
 from __future__ import annotations
 
+import functools
 import struct
 
 from .interface import NS_PER_S
@@ -189,32 +190,19 @@ class DesiredWindowCodec:
 
     A window holds one point per control tick, each with positions, velocities and accelerations
     of joint1..3, no efforts, and its time from the window's stamp. A layout is compiled per
-    number of points (a run has two or three: full windows and the last). ``decode`` returns the
-    points as (stamp [ns], q_d, dq_d, ddq_d) with numpy arrays, None for another shape.
+    number of points and kept for the process (a run has two or three: full windows and the
+    last; at most 16 are kept). ``decode`` returns the points as (stamp [ns], q_d, dq_d, ddq_d)
+    with numpy arrays, None for another shape.
     """
 
     POINT_VALUES = 11  #: 3 positions, 3 velocities, 3 accelerations, time_from_start sec, nanosec
 
     def __init__(self, run_id: str, names):
-        self.run_id, self.names = run_id, list(names)
-        self._shapes = {}
+        self.run_id, self.names = run_id, tuple(names)
         self._count_at = self._shape(0).size - 4  # where the number of points is
 
     def _shape(self, points: int) -> Shape:
-        if points not in self._shapes:
-            if len(self._shapes) >= 8:  # windows of many lengths (not the graph's): keep 8
-                self._shapes = {0: self._shapes[0]}
-            from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
-
-            example = JointTrajectory(joint_names=self.names)
-            example.header.frame_id = self.run_id
-            example.points = [
-                JointTrajectoryPoint(positions=[0.0] * 3, velocities=[0.0] * 3,
-                                     accelerations=[0.0] * 3)
-                for _ in range(points)
-            ]
-            self._shapes[points] = Shape(example)
-        return self._shapes[points]
+        return window_shape(self.run_id, self.names, points)
 
     def encode(self, start: int, period: int, samples) -> bytes:
         """
@@ -245,3 +233,17 @@ class DesiredWindowCodec:
         return [
             (int(stamp), row[0:3], row[3:6], row[6:9]) for stamp, row in zip(stamps, table)
         ]
+
+
+@functools.lru_cache(maxsize=16)
+def window_shape(run_id: str, names: tuple, points: int) -> Shape:
+    """Return the layout of a /desired window of ``points`` points, compiled once per process."""
+    from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+    example = JointTrajectory(joint_names=list(names))
+    example.header.frame_id = run_id
+    example.points = [
+        JointTrajectoryPoint(positions=[0.0] * 3, velocities=[0.0] * 3, accelerations=[0.0] * 3)
+        for _ in range(points)
+    ]
+    return Shape(example)
