@@ -36,6 +36,7 @@ from cyl_msgs_util.node_support import (
     guarded,
     publishers_of,
     run_node,
+    subscribe_serialized,
 )
 from cyl_msgs_util.parameters import package_schema
 from cyl_msgs_util.wire import DesiredWindowCodec, JointStateCodec
@@ -85,20 +86,8 @@ class ControllerNode(Node):
         self.last_answer = None  # (stamp, serialized command)
         self.publisher = self.create_publisher(JointState, qos.JOINT_COMMANDS, qos.CONTROL_QOS)
         self.diagnostics = Diagnostics(self, self.run_id)
-        self.create_subscription(
-            JointState,
-            qos.JOINT_STATES,
-            guarded(self, self.on_serialized_state),
-            qos.CONTROL_QOS,
-            raw=True,
-        )
-        self.create_subscription(
-            JointTrajectory,
-            qos.DESIRED,
-            guarded(self, self.on_serialized_desired),
-            qos.DESIRED_QOS,
-            raw=True,
-        )
+        subscribe_serialized(self, JointState, qos.JOINT_STATES, self.on_serialized_state)
+        subscribe_serialized(self, JointTrajectory, qos.DESIRED, self.on_serialized_desired)
         self.create_timer(
             1.0, guarded(self, self.report_refusals), clock=Clock(clock_type=ClockType.STEADY_TIME)
         )

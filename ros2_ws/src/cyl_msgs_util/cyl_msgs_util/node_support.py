@@ -410,6 +410,16 @@ class Diagnostics:
         self.publisher.publish(array)
 
 
+def subscribe_serialized(node, msg_type, topic: str, callback) -> None:
+    """
+    Subscribe ``callback`` (``guarded``) to the serialized ``msg_type`` messages of ``topic``.
+
+    A raw subscription with the workbench topic's QoS (``qos``): the callback gets CDR bytes.
+    """
+    profile = qos.DESIRED_QOS if topic == qos.DESIRED else qos.CONTROL_QOS
+    node.create_subscription(msg_type, topic, guarded(node, callback), profile, raw=True)
+
+
 def guarded(node, callback):
     """
     Return ``callback`` wrapped so that no exception escapes into the executor.

@@ -34,6 +34,7 @@ from cyl_msgs_util.node_support import (
     guarded,
     publishers_of,
     run_node,
+    subscribe_serialized,
 )
 from cyl_msgs_util.wire import ClockCodec, JointStateCodec
 from rclpy.node import Node
@@ -86,13 +87,7 @@ class PlantNode(Node):
         self.diagnostics = Diagnostics(self, self.run_id)
         self.reported_refusals = 0  #: commands refused up to the last status report
         self.next_refusal_log = 0.0  #: monotonic time [s] before which no refusal is logged
-        self.create_subscription(
-            JointState,
-            qos.JOINT_COMMANDS,
-            guarded(self, self.on_command),
-            qos.CONTROL_QOS,
-            raw=True,
-        )
+        subscribe_serialized(self, JointState, qos.JOINT_COMMANDS, self.on_command)
         lockstep = settings.mode == 'lockstep'
         timer_period = settings.resend_period if lockstep else period / settings.real_time_factor
         self.timer = self.create_timer(timer_period, guarded(self, self.on_timer))

@@ -16,7 +16,13 @@ from __future__ import annotations
 
 from cyl_msgs_util import qos
 from cyl_msgs_util.interface import header_of, JOINT_NAMES
-from cyl_msgs_util.node_support import declare_run_id, declare_settings, end, guarded, run_node
+from cyl_msgs_util.node_support import (
+    declare_run_id,
+    declare_settings,
+    end,
+    run_node,
+    subscribe_serialized,
+)
 from cyl_msgs_util.parameters import package_schema
 from cyl_msgs_util.wire import DesiredWindowCodec
 from rclpy.node import Node
@@ -44,13 +50,7 @@ class TrajectoryNode(Node):
         self.next_tick = 0
         self.finished = Future()  #: completes once the run's last point is published and due
         self.publish_window()
-        self.create_subscription(
-            JointState,
-            qos.JOINT_STATES,
-            guarded(self, self.on_serialized_state),
-            qos.CONTROL_QOS,
-            raw=True,
-        )
+        subscribe_serialized(self, JointState, qos.JOINT_STATES, self.on_serialized_state)
 
     def publish_window(self) -> None:
         """
