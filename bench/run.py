@@ -56,6 +56,7 @@ TARGETS = {
     'graph_rtf_composed': 12.0,
     'graph_rtf_multiprocess': 3.0,
     'graph_steps_fraction_of_raw_pingpong': 0.4,
+    'cli_run_rtf': 8.0,
     'offline_rtf': 50.0,
     'batch_plant_steps_per_s': 5e6,
 }
@@ -72,6 +73,8 @@ DESCRIPTIONS = {
     'pingpong_roundtrips_per_s_events': 'two-node JointState round trips per s, EventsExecutor',
     'pingpong_roundtrips_per_s_raw': 'two-node JointState round trips per s, EventsExecutor, '
                                      'raw subscriptions republishing bytes',
+    'cli_run_rtf': 'a whole `cyl run --duration 60` process (start-up included): simulated s '
+                   'per wall s',
     'graph_steps_fraction_of_pingpong': 'graph_rtf_composed steps/s / '
                                         'pingpong_roundtrips_per_s_events',
     'graph_steps_fraction_of_raw_pingpong': 'graph_rtf_composed steps/s / '
@@ -762,6 +765,26 @@ def bench_multiprocess(args, results, samples, domains):
         'states_observed': observed,
     }
     samples['graph_rtf_multiprocess'] = rtf
+    duration = 5.0 if args.quick else 60.0
+    cli = [cli_run_rtf(duration, domains.take()) for _ in range(args.repeats)]
+    say(f'cyl run --duration {duration:g}: rtf ' + ', '.join(f'{value:.2f}' for value in cli))
+    results['cli_run_rtf'], samples['cli_run_rtf'] = median(cli), cli
+    results['details']['cli_run'] = {
+        'command': f'cyl run --controller robust --duration {duration:g} (composed graph, with '
+                   'its collector and metrics)',
+        'timing': 'wall time of the whole process, interpreter start-up and set-up included',
+    }
+
+
+def cli_run_rtf(duration: float, domain: int) -> float:
+    """Return simulated s per wall s of a whole ``cyl run`` process through the graph."""
+    env = os.environ | {'ROS_DOMAIN_ID': str(domain)}
+    started = time.perf_counter()
+    subprocess.run(
+        [str(VENV_BIN / 'cyl'), 'run', '--controller', 'robust', '--duration', str(duration)],
+        env=env, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+    )
+    return duration / (time.perf_counter() - started)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -897,6 +920,7 @@ def flat_rows(results: dict) -> list:
         'graph_rtf_composed_recorder',
         'graph_rtf_composed',
         'graph_rtf_multiprocess',
+        'cli_run_rtf',
         'pingpong_roundtrips_per_s_single_threaded',
         'pingpong_roundtrips_per_s_events',
         'pingpong_roundtrips_per_s_raw',
