@@ -17,7 +17,7 @@ from cyl_control.controllers import make_controller
 from cyl_control.engine import run_offline
 from cyl_control.graph import Collector, Graph, isolated_context
 from cyl_msgs_util import qos
-from cyl_msgs_util.conversions import desired_window_msg, joint_state_msg
+from cyl_msgs_util.conversions import desired_window_msg, joint_state_msg, message_of_run
 from cyl_msgs_util.interface import header_of
 from cyl_msgs_util.node_support import publishers_of
 from cyl_sim.safety import RunFailed
@@ -28,6 +28,7 @@ import pytest
 import rclpy
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
 
 
 def assert_equals_offline(record, scenario, controller):
@@ -194,3 +195,12 @@ def test_the_run_id_is_read_from_the_header_without_deserialising():
     for malformed in (b'', b'\x00\x01\x00\x00' + bytes(8), wire_cdr(msg)[:17], b'junk' * 8):
         with pytest.raises(ValueError):
             header_of(malformed)
+
+
+def test_a_message_is_deserialised_only_when_it_is_of_the_run_and_junk_is_none():
+    msg = joint_state_msg(7_000_000, [0.1, 0.3, 0.2], [0.0, 0.0, 0.0], run_id='run-7')
+    assert message_of_run(wire_cdr(msg), JointState, 'run-7').position.tolist() == [0.1, 0.3, 0.2]
+    assert message_of_run(wire_cdr(msg), JointState, 'run-8') is None
+    header_then_junk = b'\x00\x01\x00\x00' + bytes(8) + b'\x01\x00\x00\x00\x00' + b'\xff' * 40
+    for junk in (b'', b'junk' * 8, header_then_junk):
+        assert message_of_run(junk, JointState, '') is None

@@ -25,8 +25,8 @@ from __future__ import annotations
 from collections import Counter
 
 from cyl_msgs_util import qos
-from cyl_msgs_util.conversions import desired_points, joint_state_arrays
-from cyl_msgs_util.interface import header_of, JOINT_NAMES
+from cyl_msgs_util.conversions import desired_points, joint_state_arrays, message_of_run
+from cyl_msgs_util.interface import JOINT_NAMES
 from cyl_msgs_util.node_support import (
     ConfigurationError,
     declare_parameters,
@@ -47,7 +47,6 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
@@ -151,17 +150,13 @@ class ControllerNode(Node):
         objects; any other is deserialised when its header names this run.
         """
         points = self.desired_codec.decode(data)
-        if points is None:
-            try:
-                of_this_run = header_of(data)[1] == self.run_id
-                msg = deserialize_message(data, JointTrajectory) if of_this_run else None
-            except (ValueError, RuntimeError):  # bytes that are no JointTrajectory
-                msg = None
-            if msg is None:
-                self.refused[qos.DESIRED] += 1
-                return
-            return self.on_desired(msg)
-        self.store_desired(points)
+        if points is not None:
+            return self.store_desired(points)
+        msg = message_of_run(data, JointTrajectory, self.run_id)
+        if msg is None:
+            self.refused[qos.DESIRED] += 1
+            return
+        self.on_desired(msg)
 
     def on_desired(self, msg: JointTrajectory) -> None:
         """Store the points of a /desired message of this run."""
@@ -185,11 +180,7 @@ class ControllerNode(Node):
         if decoded is not None:
             self.answer(decoded[0], np.array(decoded[1]), np.array(decoded[2]))
             return
-        try:
-            _, run_id = header_of(data)
-            msg = deserialize_message(data, JointState) if run_id == self.run_id else None
-        except (ValueError, RuntimeError):  # bytes that are no JointState
-            msg = None
+        msg = message_of_run(data, JointState, self.run_id)
         if msg is None:
             self.refused[qos.JOINT_STATES] += 1
             return

@@ -16,8 +16,8 @@ import secrets
 import time
 
 from cyl_msgs_util import qos
-from cyl_msgs_util.conversions import desired_points, joint_state_arrays
-from cyl_msgs_util.interface import header_of, JOINT_NAMES
+from cyl_msgs_util.conversions import desired_points, joint_state_arrays, message_of_run
+from cyl_msgs_util.interface import JOINT_NAMES
 from cyl_msgs_util.node_support import init, keep_discovery_on_this_host, spin_until
 from cyl_msgs_util.wire import DesiredWindowCodec, JointStateCodec
 from cyl_sim.plant_node import PlantNode
@@ -30,7 +30,6 @@ from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import HistoryPolicy, QoSProfile
-from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
@@ -85,8 +84,9 @@ class Collector(Node):
 
         def take(data: bytes) -> None:
             decoded = codec.decode(data)
-            if decoded is None and header_of(data)[1] == self.run_id:
-                decoded = joint_state_arrays(deserialize_message(data, JointState))
+            if decoded is None:
+                msg = message_of_run(data, JointState, self.run_id)
+                decoded = None if msg is None else joint_state_arrays(msg)
             if decoded is not None:
                 store(*decoded)
 
@@ -107,9 +107,10 @@ class Collector(Node):
     def on_desired(self, data: bytes):
         points = self.desired_codec.decode(data)
         if points is None:
-            if header_of(data)[1] != self.run_id:
+            msg = message_of_run(data, JointTrajectory, self.run_id)
+            if msg is None:
                 return
-            points = desired_points(deserialize_message(data, JointTrajectory))
+            points = desired_points(msg)
         for stamp, q_d, dq_d, ddq_d in points:
             if (tick := self._tick(stamp)) is not None:
                 self.arrays['q_d'][tick], self.arrays['dq_d'][tick], self.arrays['ddq_d'][tick] = (

@@ -10,11 +10,18 @@ from __future__ import annotations
 
 from builtin_interfaces.msg import Duration, Time
 import numpy as np
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from .interface import JOINT_NAMES, joint_order, NS_PER_S, stamp_to_ns  # noqa: F401 (re-exported)
+from .interface import (  # noqa: F401 (JOINT_NAMES, joint_order, stamp_to_ns re-exported)
+    header_of,
+    JOINT_NAMES,
+    joint_order,
+    NS_PER_S,
+    stamp_to_ns,
+)
 
 
 def ns_to_time(ns: int) -> Time:
@@ -120,3 +127,16 @@ def desired_points(msg: JointTrajectory):
             np.asarray(point.velocities)[order],
             np.asarray(point.accelerations)[order],
         )
+
+
+def message_of_run(data: bytes, msg_type, run_id: str):
+    """
+    Return serialized ``data`` deserialised as ``msg_type`` if its header names run ``run_id``.
+
+    None for a message of another run (not deserialised) and for bytes that are no ``msg_type``
+    with a header: the node shells' fallback for bytes their ``wire`` codec does not read.
+    """
+    try:
+        return deserialize_message(data, msg_type) if header_of(data)[1] == run_id else None
+    except (ValueError, RuntimeError):  # not CDR with a header, or not of msg_type
+        return None
