@@ -19,6 +19,8 @@
     fopid.lambda_order: 0.5
     fopid.mu_order: 0.35
     fopid.memory: 0.0
+    fopid.gl_form: fast
+    fopid.derivative_form: riemann_liouville
     adaptive_optimal.q_position: 10000.0
     adaptive_optimal.q_velocity: 1.0
     adaptive_optimal.r: 0.1

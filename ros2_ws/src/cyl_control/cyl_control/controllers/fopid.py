@@ -4,12 +4,23 @@ FOPID (PI^lambda D^mu) baseline: tau = kp e + ki D^-lambda e + kd D^mu e per joi
 Fractional operators are Grünwald–Letnikov on the error sampled at the control period
 (``cyl_control.fractional``), first order in the step, with a configurable memory length (default:
 the whole run). No model terms.
+
+``gl_form``: ``fast`` (default) sums the newest samples exactly and the older ones through fitted
+exponentials, both operators in one, O(1) per tick in the memory length, within
+``FastGrunwaldLetnikov.bound`` (about 1e-12 of the weights' total) of ``exact``, the plain
+O(memory) sums kept as the reference. An integral order lambda >= 1 is always summed exactly.
+
+``derivative_form``: ``riemann_liouville`` (default) applies GL to e itself, as GL is defined and
+as the paper's series is computed; an initial error then gives a derivative kick (kd h^-mu e(0) at
+t = 0). ``caputo`` applies it to e - e(0) (and - t de(0) for mu > 1): a constant error has a zero
+derivative and there is no kick; with e(0) = 0 (and de(0) = 0) the two agree. The integral has one
+form (the Caputo and Riemann–Liouville integrals coincide).
 """
 
 from __future__ import annotations
 
 from .base import Controller, controller_schema
-from ..fractional import GrunwaldLetnikov
+from ..fractional import FastGrunwaldLetnikov, GrunwaldLetnikov, polynomial_responses
 
 
 class FopidController(Controller):
@@ -20,19 +31,55 @@ class FopidController(Controller):
 
     def __init__(self, scenario, params):
         super().__init__(scenario, params)
-        samples = max(1, round(params.memory / self.period)) if params.memory > 0 else None
-        self.integral = GrunwaldLetnikov(-params.lambda_order, self.period, 3, samples)
-        self.derivative = GrunwaldLetnikov(params.mu_order, self.period, 3, samples)
+        memory = max(1, round(params.memory / self.period)) if params.memory > 0 else None
+        ticks = scenario.num_ticks + 1
+        orders, gains = (-params.lambda_order, params.mu_order), (params.ki, params.kd)
+        fast = (
+            params.gl_form == 'fast'
+            and params.lambda_order < 1.0
+            and (memory or ticks) > 4 * FastGrunwaldLetnikov.DEFAULT_WINDOW
+        )
+        if fast:
+            #: the fractional terms ki D^-lambda e + kd D^mu e
+            self.fractional = FastGrunwaldLetnikov(
+                orders, gains, self.period, 3, memory, horizon=2 * ticks
+            )
+        else:
+            self.operators = [GrunwaldLetnikov(a, self.period, 3, memory) for a in orders]
+        self._fast = fast
+        self._memory = memory
+        if params.derivative_form == 'caputo':
+            self._caputo_responses(2 * ticks)
+        self.reset()
+
+    def _caputo_responses(self, count):
+        """Tabulate D^mu 1 and D^mu t for ``count`` ticks (``polynomial_responses``)."""
+        self._of_one, self._of_t = polynomial_responses(
+            self.params.mu_order, self.period, count, self._memory
+        )
 
     def reset(self) -> None:
-        self.integral.reset()
-        self.derivative.reset()
+        for operator in [self.fractional] if self._fast else self.operators:
+            operator.reset()
+        self._tick = 0
+        self._initial = None  # (e, de) at the first call, for the Caputo form
 
     def torque(self, t, q, dq, q_d, dq_d, ddq_d):
-        error = q_d - q
         gains = self.params
-        return (
-            gains.kp * error
-            + gains.ki * self.integral.update(error)
-            + gains.kd * self.derivative.update(error)
-        )
+        error = q_d - q
+        if self._fast:
+            tau = gains.kp * error + self.fractional.update(error)
+        else:
+            integral, derivative = self.operators
+            tau = gains.kp * error + gains.ki * integral.update(error)
+            tau += gains.kd * derivative.update(error)
+        if gains.derivative_form == 'caputo':
+            if self._initial is None:
+                self._initial = (error, dq_d - dq if gains.mu_order > 1.0 else 0.0 * error)
+            error0, rate0 = self._initial
+            if self._tick == len(self._of_one):
+                self._caputo_responses(2 * self._tick)
+            k = self._tick
+            tau -= gains.kd * (self._of_one[k] * error0 + self._of_t[k] * rate0)
+        self._tick += 1
+        return tau

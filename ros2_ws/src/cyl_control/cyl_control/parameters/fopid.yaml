@@ -36,3 +36,15 @@ fopid:
     description: "GL memory length [s]; 0 keeps the whole run"
     validation:
       gt_eq<>: [0.0]
+  gl_form:
+    type: string
+    default_value: fast
+    description: "GL sum: fast (fitted exponentials, O(1) per tick, about 1e-12 off) or exact (O(memory))"
+    validation:
+      one_of<>: [["fast", "exact"]]
+  derivative_form:
+    type: string
+    default_value: riemann_liouville
+    description: "D^mu of e (riemann_liouville: GL as is, kick from e(0)) or of e - e(0) (caputo)"
+    validation:
+      one_of<>: [["riemann_liouville", "caputo"]]
