@@ -50,15 +50,16 @@ SECTIONS = (
     'offline', 'latency', 'batch', 'pingpong', 'refusal', 'graph', 'multiprocess', 'recorder'
 )
 
-#: key -> (comparison, target) of the issue
+#: key (dotted for a nested figure) -> (comparison, target)
 TARGETS = {
-    'graph_rtf_composed_recorder': 10.0,
-    'graph_rtf_composed': 12.0,
-    'graph_rtf_multiprocess': 3.0,
-    'graph_steps_fraction_of_raw_pingpong': 0.4,
-    'cli_run_rtf': 8.0,
-    'offline_rtf': 50.0,
-    'batch_plant_steps_per_s': 5e6,
+    'graph_rtf_composed_recorder': ('>=', 10.0),
+    'graph_rtf_composed': ('>=', 12.0),
+    'graph_rtf_multiprocess': ('>=', 3.0),
+    'graph_steps_fraction_of_raw_pingpong': ('>=', 0.4),
+    'cli_run_rtf': ('>=', 8.0),
+    'offline_rtf': ('>=', 50.0),
+    'batch_plant_steps_per_s': ('>=', 5e6),
+    'latency_us.fopid.p99': ('<=', 100.0),
 }
 
 #: what each key measures, for results.md
@@ -266,6 +267,7 @@ LATENCY_CASES = (
     ('robust_saturation', 'robust', {'mode': 'saturation'}),
     ('pid', 'pid', {}),
     ('fopid', 'fopid', {'memory': 10.0}),
+    ('fopid_exact', 'fopid', {'memory': 10.0, 'gl_form': 'exact'}),
     ('adaptive_optimal', 'adaptive_optimal', {}),
 )
 
@@ -295,8 +297,8 @@ def bench_latency(args, results, samples):
     }
     results['details']['latency'] = {
         'runs': f'{scenario.duration:g} s paper runs ({scenario.num_ticks + 1} calls each), the '
-                'offline tick sequence; plant_step timed in the robust_linear run; fopid with '
-                'memory = 10 s'
+                'offline tick sequence; plant_step timed in the robust_linear run; fopid '
+                '(fast GL form) and fopid_exact (the exact sum) with memory = 10 s'
     }
     samples['latency_us'] = {name: [v.tolist() for v in values] for name, values in runs.items()}
 
@@ -954,6 +956,20 @@ def format_value(value) -> str:
     return str(value)
 
 
+def target_text(key: str) -> str:
+    """Return the target of ``key`` as text ('-' without one)."""
+    if key not in TARGETS:
+        return '-'
+    comparison, target = TARGETS[key]
+    return f'{comparison} {format_value(target)}'
+
+
+def target_met(key: str, value) -> bool:
+    """Return whether ``value`` meets the target of ``key`` (which has one)."""
+    comparison, target = TARGETS[key]
+    return value is not None and (value >= target if comparison == '>=' else value <= target)
+
+
 def write_markdown(results: dict, path: Path) -> None:
     meta = results['meta']
     lines = [
@@ -967,16 +983,12 @@ def write_markdown(results: dict, path: Path) -> None:
         '| key | value | target | met |',
         '| --- | ---: | ---: | :---: |',
     ]
-    for key, value in flat_rows(results):
-        target = TARGETS.get(key)
-        met = '-' if target is None or value is None else ('met' if value >= target else 'not met')
-        lines.append(
-            f'| `{key}` | {format_value(value)} | '
-            f'{"-" if target is None else ">= " + format_value(target)} | {met} |'
-        )
-    for key, target in TARGETS.items():
-        if results.get(key) is None:
-            lines.append(f'| `{key}` | not measured | >= {format_value(target)} | not met |')
+    rows = flat_rows(results)
+    for key, value in rows:
+        met = '-' if key not in TARGETS else ('met' if target_met(key, value) else 'not met')
+        lines.append(f'| `{key}` | {format_value(value)} | {target_text(key)} | {met} |')
+    for key in TARGETS.keys() - {key for key, value in rows if value is not None}:
+        lines.append(f'| `{key}` | not measured | {target_text(key)} | not met |')
     if results.get('errors'):
         lines += ['', '## Failed sections', '']
         lines += [f'- {section}: `{error}`' for section, error in results['errors'].items()]
@@ -1102,10 +1114,11 @@ def main(argv=None) -> int:
         'load_average': os.getloadavg(),
     }
     results['samples'] = samples
+    measured = dict(flat_rows(results))
     results['targets'] = {
-        key: {'target': f'>= {value:g}', 'met': results[key] >= value}
-        for key, value in TARGETS.items()
-        if results.get(key) is not None
+        key: {'target': target_text(key), 'met': target_met(key, measured[key])}
+        for key in TARGETS
+        if measured.get(key) is not None
     }
     args.out.mkdir(parents=True, exist_ok=True)
     ordered = (
@@ -1117,14 +1130,12 @@ def main(argv=None) -> int:
     write_markdown(ordered, args.out / 'results.md')
     say(f'wrote {args.out / "results.json"} and {args.out / "results.md"}')
     for key, value in flat_rows(ordered):
-        target = TARGETS.get(key)
         print(
             f'{key:<48} {format_value(value):>12}'
             + (
-                ''
-                if target is None
-                else f'   target >= {format_value(target)}: '
-                f'{"met" if value >= target else "not met"}'
+                f'   target {target_text(key)}: {"met" if target_met(key, value) else "not met"}'
+                if key in TARGETS
+                else ''
             )
         )
     for section, error in errors.items():

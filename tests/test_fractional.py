@@ -144,3 +144,19 @@ def test_caputo_has_no_kick_from_an_initial_error(paper):
             expected = gains.kp * error + gains.ki * integral_only.update(error)
             got = caputo.compute(k * paper.period, q, dq, q_d, dq_d, ddq_d)
             assert got == pytest.approx(expected, rel=1e-9, abs=1e-12)
+
+
+def test_caputo_derivative_of_order_above_one_ignores_a_ramp(paper):
+    """For 1 < mu < 2 a ramp e(0) + t de(0) has a zero Caputo derivative."""
+    controller = make_controller(
+        'fopid', paper, mu_order=1.3, derivative_form='caputo', gl_form='exact'
+    )
+    gains, h = controller.params, paper.period
+    q_d, dq_d, ddq_d = np.array([0.1, 0.4, 0.3]), np.array([0.2, -0.1, 0.05]), np.zeros(3)
+    error0, rate0 = np.array([0.02, -0.01, 0.03]), np.array([0.5, 0.2, -0.4])
+    integral_only = GrunwaldLetnikov(-gains.lambda_order, h, 3)
+    for k in range(60):
+        error = error0 + k * h * rate0
+        expected = gains.kp * error + gains.ki * integral_only.update(error)
+        got = controller.compute(k * h, q_d - error, dq_d - rate0, q_d, dq_d, ddq_d)
+        assert got == pytest.approx(expected, rel=1e-9, abs=1e-9)

@@ -127,8 +127,9 @@ class GrunwaldLetnikov:
 
 class FastGrunwaldLetnikov:
     """
-    Streaming sum_i g_i D^alpha_i of one signal: the newest ``window`` samples exactly, older ones
-    through a sum of exponentials.
+    Streaming sum_i g_i D^alpha_i of one signal, fast: exact recent samples, exponentials beyond.
+
+    The newest ``window`` samples are summed exactly, older ones through a sum of exponentials.
 
     ``orders`` and ``gains`` give alpha_i and g_i (one order: a single D^alpha). ``memory`` is the
     number of samples summed (None: the whole history). The fit is made for lags below
@@ -212,8 +213,8 @@ def polynomial_responses(alpha: float, step: float, count: int, memory: int | No
     """
     Return the exact GL D^alpha of x = 1 and of x = t at t_k = k step, k < count, as two arrays.
 
-    D^alpha 1 (t_k) = h^-alpha sum_{j<=m} w_j and D^alpha t (t_k) = h^-alpha sum_{j<=m} w_j (k - j) h
-    with m = min(k, memory - 1); by linearity they turn a GL of e into one of e - e(0) - t de(0)
+    D^alpha 1 (t_k) = h^-alpha sum_{j<=m} w_j and D^alpha t (t_k) = h^-alpha sum_{j<=m} w_j (k - j)
+    h with m = min(k, memory - 1); by linearity they turn a GL of e into one of e - e(0) - t de(0)
     (the Caputo form) without a second operator.
     """
     used = min(count, memory or count)
