@@ -1,6 +1,6 @@
 """RK4 order against scipy, the zero-order-hold plant and its input checks."""
 
-from cyl_sim.integrator import Plant, rk4_step, seconds
+from cyl_sim.integrator import Plant, rk4_joint_step, seconds
 from cyl_sim.model import Disturbances, Manipulator, ManipulatorParameters
 import numpy as np
 import pytest
@@ -21,10 +21,36 @@ def derivative(t, x):
 
 
 def rk4_solution(steps):
-    h, x = T_END / steps, list(X0)
+    h, x = T_END / steps, tuple(X0)
     for j in range(steps):
-        x = rk4_step(derivative, j * h, x, h)
+        x = rk4_joint_step(SMOOTH.joint_acceleration, j * h, x, h, TAU)
     return np.array(x)
+
+
+def textbook_rk4_step(f, t, x, h):
+    """Classical RK4 on a state vector: the definition the per-component form writes out."""
+    k1 = f(t, x)
+    k2 = f(t + h / 2, [a + 0.5 * h * k for a, k in zip(x, k1)])
+    k3 = f(t + h / 2, [a + 0.5 * h * k for a, k in zip(x, k2)])
+    k4 = f(t + h, [a + h * k for a, k in zip(x, k3)])
+    return [a + h / 6.0 * (p + 2.0 * q + 2.0 * r + s) for a, p, q, r, s in zip(x, k1, k2, k3, k4)]
+
+
+def test_rk4_joint_step_is_textbook_rk4_to_the_bit():
+    plant = Manipulator(
+        ManipulatorParameters(1.2, 0.9, 1.1),
+        Disturbances(viscous=(0.9,) * 3, static=(0.5, 0.4, 0.3), external=(10.0, 2.0, 1.0)),
+    )
+
+    def f(t, x):
+        return list(x[3:]) + list(plant.joint_acceleration(t, *x, *TAU))
+
+    x = list(X0)
+    for j in range(200):
+        expected = textbook_rk4_step(f, j * 1e-3, x, 1e-3)
+        got = rk4_joint_step(plant.joint_acceleration, j * 1e-3, tuple(x), 1e-3, TAU)
+        assert list(got) == expected
+        x = expected
 
 
 def test_rk4_converges_at_fourth_order():

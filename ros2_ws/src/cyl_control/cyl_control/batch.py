@@ -6,7 +6,7 @@ scale (``true_mass_scale``: J13, m2, m3 = scale x nominal) and its own controlle
 (robust: mode, k, c, ...; pid: kp, ki, kd). Every instance runs exactly the tick sequence of the
 offline engine (``engine.run_offline``): at t_k the controller's torque for (q_k, dq_k) and the
 desired at t_k, clamped to the plant's torque limits (``cyl_sim.safety.SafetyLimits``), is held
-over [t_k, t_k+1) with RK4 (``cyl_sim.integrator.rk4_step``, ``substeps`` per period). The results
+over [t_k, t_k+1) with RK4 (``cyl_sim.integrator.rk4_joint_step``, ``substeps`` per period). The results
 equal running each instance alone through the offline engine (tests/test_batch.py: every state to
 1e-9).
 
@@ -42,7 +42,7 @@ from dataclasses import dataclass, field, replace
 import math
 import time
 
-from cyl_sim.integrator import rk4_step, seconds
+from cyl_sim.integrator import rk4_joint_step, seconds
 from cyl_sim.model import LumpedParameters, Manipulator
 from cyl_sim.safety import SafetyLimits
 import numpy as np
@@ -359,16 +359,11 @@ def _step(acceleration, X, torque, t0: float, h: float, substeps: int):
     """
     Step a (6, B) state as ``Plant.step`` does.
 
-    It runs ``rk4_step`` on its six rows (each a (B,) array) under the held torque.
+    It runs ``rk4_joint_step`` on its six rows (each a (B,) array) under the held torque.
     """
-    tau1, tau2, tau3 = torque
-
-    def derivative(t, x):
-        return x[3:] + list(acceleration(t, *x, tau1, tau2, tau3))
-
-    state = list(X)
+    state = tuple(X)
     for j in range(substeps):
-        state = rk4_step(derivative, t0 + j * h, state, h)
+        state = rk4_joint_step(acceleration, t0 + j * h, state, h, torque)
     return np.stack(state)
 
 

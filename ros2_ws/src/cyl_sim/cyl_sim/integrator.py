@@ -23,22 +23,37 @@ def seconds(time_ns: int) -> float:
     return time_ns / 1e9
 
 
-def rk4_step(derivative, t: float, state: list, h: float) -> list:
+def rk4_joint_step(acceleration, t: float, state, h: float, torque) -> tuple:
     """
-    One classical Runge-Kutta step of size h [s] for dx/dt = derivative(t, x).
+    One classical Runge-Kutta step of size h [s] of q' = dq, dq' = ddq for three joints.
 
-    ``state`` is a list of components (floats, or arrays for a batch); ``derivative`` returns the
-    same.
+    ``state`` is (q1, q2, q3, dq1, dq2, dq3), floats (one robot) or equal-shape arrays (a batch);
+    ``acceleration(t, q1, q2, q3, dq1, dq2, dq3, tau1, tau2, tau3)`` returns (ddq1, ddq2, ddq3)
+    under the held ``torque`` (tau1, tau2, tau3). Written out per component (the positions' slopes
+    are the stages' velocities): the same operations, in the same order, as RK4 on the
+    six-component state, with no intermediate lists. Returns the new state.
     """
-    half = 0.5 * h
-    k1 = derivative(t, state)
-    k2 = derivative(t + half, [x + half * k for x, k in zip(state, k1)])
-    k3 = derivative(t + half, [x + half * k for x, k in zip(state, k2)])
-    k4 = derivative(t + h, [x + h * k for x, k in zip(state, k3)])
-    sixth = h / 6.0
-    return [
-        x + sixth * (a + 2.0 * b + 2.0 * c + d) for x, a, b, c, d in zip(state, k1, k2, k3, k4)
-    ]
+    half, sixth = 0.5 * h, h / 6.0
+    tau1, tau2, tau3 = torque
+    q1, q2, q3, v1, v2, v3 = state
+    a1, b1, c1 = acceleration(t, q1, q2, q3, v1, v2, v3, tau1, tau2, tau3)
+    p1, p2, p3 = q1 + half * v1, q2 + half * v2, q3 + half * v3
+    w1, w2, w3 = v1 + half * a1, v2 + half * b1, v3 + half * c1
+    a2, b2, c2 = acceleration(t + half, p1, p2, p3, w1, w2, w3, tau1, tau2, tau3)
+    r1, r2, r3 = q1 + half * w1, q2 + half * w2, q3 + half * w3
+    u1, u2, u3 = v1 + half * a2, v2 + half * b2, v3 + half * c2
+    a3, b3, c3 = acceleration(t + half, r1, r2, r3, u1, u2, u3, tau1, tau2, tau3)
+    s1, s2, s3 = q1 + h * u1, q2 + h * u2, q3 + h * u3
+    z1, z2, z3 = v1 + h * a3, v2 + h * b3, v3 + h * c3
+    a4, b4, c4 = acceleration(t + h, s1, s2, s3, z1, z2, z3, tau1, tau2, tau3)
+    return (
+        q1 + sixth * (v1 + 2.0 * w1 + 2.0 * u1 + z1),
+        q2 + sixth * (v2 + 2.0 * w2 + 2.0 * u2 + z2),
+        q3 + sixth * (v3 + 2.0 * w3 + 2.0 * u3 + z3),
+        v1 + sixth * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
+        v2 + sixth * (b1 + 2.0 * b2 + 2.0 * b3 + b4),
+        v3 + sixth * (c1 + 2.0 * c2 + 2.0 * c3 + c4),
+    )
 
 
 def _check_vector(values, name: str) -> np.ndarray:
@@ -99,16 +114,12 @@ class Plant:
             math.isfinite(tau1) and math.isfinite(tau2) and math.isfinite(tau3)
         ):
             _check_vector(tau, 'tau')  # raises, naming the problem
-        acceleration = self.manipulator.joint_acceleration
-
-        def derivative(t, x):
-            return [x[3], x[4], x[5], *acceleration(t, *x, tau1, tau2, tau3)]
-
+        acceleration, torque = self.manipulator.joint_acceleration, (tau1, tau2, tau3)
         h = seconds(self.period_ns) / self.substeps
         t0 = seconds(self.time_ns)
         state = self._state
         for j in range(self.substeps):
-            state = rk4_step(derivative, t0 + j * h, state, h)
+            state = rk4_joint_step(acceleration, t0 + j * h, state, h, torque)
         if not all(map(math.isfinite, state)):
             raise FloatingPointError(
                 f'plant state became non-finite at t = {seconds(self.time_ns):.6f} s'

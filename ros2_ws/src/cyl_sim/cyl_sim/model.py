@@ -151,11 +151,16 @@ def rigid_body_torque(params: ManipulatorParameters, q, dq, velocity, accelerati
     )
 
 
+def float_sign(x: float) -> float:
+    """Return the sign of a float: 1.0, -1.0, or 0.0 at 0 (and for NaN)."""
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+
+
 def sign(x):
     """Return the sign of x, 0 at 0, for a float or a numpy array."""
     if isinstance(x, np.ndarray):
         return np.sign(x)
-    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+    return float_sign(x)
 
 
 def viscous_friction(disturbances: Disturbances, dq) -> np.ndarray:
@@ -220,6 +225,7 @@ class Manipulator:
         (ddq1, ddq2, ddq3).
         """
         J13, radial, m3, weight, fv1, fv2, fv3, fs1, fs2, fs3, a1, a2, a3 = self._constants
+        sign = np.sign if isinstance(dq1, np.ndarray) else float_sign
         # Eq. 1: M ddq = tau - C dq - G - F_d dq - F_s sign(dq) - T_d
         coriolis1 = radial * q2 * (dq2 * dq1 + dq1 * dq2)  # row 1 of C(q, dq) dq, Eq. 32
         coriolis2 = -radial * q2 * dq1 * dq1  # row 2 of C(q, dq) dq
