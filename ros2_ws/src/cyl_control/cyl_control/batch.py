@@ -6,9 +6,9 @@ scale (``true_mass_scale``: J13, m2, m3 = scale x nominal) and its own controlle
 (robust: mode, k, c, ...; pid: kp, ki, kd). Every instance runs exactly the tick sequence of the
 offline engine (``engine.run_offline``): at t_k the controller's torque for (q_k, dq_k) and the
 desired at t_k, clamped to the plant's torque limits (``cyl_sim.safety.SafetyLimits``), is held
-over [t_k, t_k+1) with RK4 (``cyl_sim.integrator.rk4_joint_step``, ``substeps`` per period). The results
-equal running each instance alone through the offline engine (tests/test_batch.py: every state to
-1e-9).
+over [t_k, t_k+1) with RK4 (``cyl_sim.integrator.rk4_joint_step``, ``substeps`` per period).
+The results equal running each instance alone through the offline engine (tests/test_batch.py:
+every state to 1e-9).
 
 Arrays are joint-major: a batch state is (6, B) (q1..q3, dq1..dq3 rows), torques (3, B);
 per-instance constants are (B,) arrays broadcasting along the joint axis. The scalar modules' code
