@@ -74,6 +74,13 @@ DESCRIPTIONS = {
     'pingpong_roundtrips_per_s_events': 'two-node JointState round trips per s, EventsExecutor',
     'pingpong_roundtrips_per_s_raw': 'two-node JointState round trips per s, EventsExecutor, '
                                      'raw subscriptions republishing bytes',
+    'pingpong_roundtrips_per_s_processes_typed': 'JointState round trips per s between two '
+                                                 'processes (bench/pong.py), EventsExecutor, '
+                                                 'typed messages',
+    'pingpong_roundtrips_per_s_processes_raw': 'the same with raw subscriptions republishing '
+                                               'bytes: the ceiling of a multi-process graph',
+    'graph_steps_fraction_of_raw_processes_pingpong': 'graph_rtf_multiprocess steps/s / '
+                                                      'pingpong_roundtrips_per_s_processes_raw',
     'cli_run_rtf': 'a whole `cyl run --duration 60` process (start-up included): simulated s '
                    'per wall s',
     'graph_steps_fraction_of_pingpong': 'graph_rtf_composed steps/s / '
@@ -430,15 +437,89 @@ def pingpong(kind: str, roundtrips: int, domain: int) -> float:
         context.try_shutdown()
 
 
+def pingpong_across_processes(kind: str, roundtrips: int, domain: int) -> float:
+    """
+    Round trips per second of a JointState between this process and ``bench/pong.py``.
+
+    ``kind``: ``typed`` or ``raw`` at both ends (EventsExecutor). The first round trips, resent
+    until the far end answers, warm the link up and are not timed.
+    """
+    from cyl_msgs_util.conversions import joint_state_msg
+    from cyl_msgs_util import qos
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.experimental.events_executor import EventsExecutor
+    from rclpy.node import Node
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import JointState
+
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    log = tempfile.TemporaryFile('w+')
+    pong = subprocess.Popen(
+        [sys.executable, str(BENCH / 'pong.py'), str(domain), kind],
+        env=env, stdout=log, stderr=subprocess.STDOUT,
+    )
+    context = Context()
+    rclpy.init(context=context, domain_id=domain)
+    try:
+        ping = Node('ping', context=context)
+        to_pong = ping.create_publisher(JointState, '/bench/ping', qos.CONTROL_QOS)
+        count = [0]
+        message = joint_state_msg(0, [0.1, 0.3, 0.2], [0.0, 0.0, 0.0], [1.0, 2.0, 3.0])
+        if kind == 'raw':
+            message = serialize_message(message)
+
+        def on_pong(echoed):
+            count[0] += 1
+            to_pong.publish(echoed)
+
+        ping.create_subscription(
+            JointState, '/bench/pong', on_pong, qos.CONTROL_QOS, raw=kind == 'raw'
+        )
+        executor = EventsExecutor(context=context)
+        executor.add_node(ping)
+        deadline = time.monotonic() + 60
+        while count[0] < 100:  # discovery both ways, then 100 untimed round trips
+            if count[0] == 0:
+                to_pong.publish(message)
+            executor.spin_once(timeout_sec=0.2)
+            if time.monotonic() > deadline or pong.poll() is not None:
+                log.seek(0)
+                raise TimeoutError(f'cross-process ping-pong: no echo ({log.read()[-500:]})')
+        started, first = time.perf_counter(), count[0]
+        while count[0] < first + roundtrips:
+            executor.spin_once(timeout_sec=1.0)
+            if time.monotonic() > deadline + 60:
+                raise TimeoutError('cross-process ping-pong stalled')
+        rate = (count[0] - first) / (time.perf_counter() - started)
+        executor.shutdown()
+        ping.destroy_node()
+        return rate
+    finally:
+        context.try_shutdown()
+        pong.send_signal(signal.SIGINT)
+        try:
+            pong.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            pong.kill()
+            pong.wait()
+        log.close()
+
+
 def bench_pingpong(args, results, samples, domains):
-    rates = {'single_threaded': [], 'events': [], 'raw': []}
+    rates = {'single_threaded': [], 'events': [], 'raw': [], 'processes_typed': [],
+             'processes_raw': []}
     for r in range(args.repeats):
-        for kind in rates:
+        for kind in ('single_threaded', 'events', 'raw'):
             rates[kind].append(pingpong(kind, args.roundtrips, domains.take()))
+        for kind in ('typed', 'raw'):
+            rates[f'processes_{kind}'].append(
+                pingpong_across_processes(kind, args.roundtrips, domains.take())
+            )
         say(
-            f'pingpong {r + 1}/{args.repeats}: single-threaded '
-            f'{rates["single_threaded"][-1]:.0f}/s, events {rates["events"][-1]:.0f}/s, raw '
-            f'{rates["raw"][-1]:.0f}/s'
+            f'pingpong {r + 1}/{args.repeats}: ' + ', '.join(
+                f'{kind} {values[-1]:.0f}/s' for kind, values in rates.items()
+            )
         )
     for kind, values in rates.items():
         results[f'pingpong_roundtrips_per_s_{kind}'] = median(values)
@@ -758,6 +839,11 @@ def bench_multiprocess(args, results, samples, domains):
                 'observed)'
             )
     results['graph_rtf_multiprocess'] = median(rtf)
+    if 'pingpong_roundtrips_per_s_processes_raw' in results:
+        results['graph_steps_fraction_of_raw_processes_pingpong'] = (
+            results['graph_rtf_multiprocess'] / scenario.period
+            / results['pingpong_roundtrips_per_s_processes_raw']
+        )
     results['details']['multiprocess'] = {
         'processes': 'ros2 run cyl_sim plant (-p wait_for_subscribers:=3), cyl_sim trajectory, '
                      'cyl_control robust_controller (robust.mode linear); --params-file with '
@@ -926,8 +1012,11 @@ def flat_rows(results: dict) -> list:
         'pingpong_roundtrips_per_s_single_threaded',
         'pingpong_roundtrips_per_s_events',
         'pingpong_roundtrips_per_s_raw',
+        'pingpong_roundtrips_per_s_processes_typed',
+        'pingpong_roundtrips_per_s_processes_raw',
         'graph_steps_fraction_of_pingpong',
         'graph_steps_fraction_of_raw_pingpong',
+        'graph_steps_fraction_of_raw_processes_pingpong',
         'offline_rtf',
         'offline_vs_solve_ivp_speedup',
         'offline_max_error',
