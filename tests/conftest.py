@@ -70,6 +70,11 @@ FIRST_DOMAIN, LAST_DOMAIN = map(int, os.environ.get('CYL_TEST_DOMAINS', '1-101')
 DOMAINS = itertools.count(random.Random().randrange(LAST_DOMAIN - FIRST_DOMAIN + 1))
 
 
+def next_domain() -> int:
+    """Return the next DDS domain of this test session's range."""
+    return FIRST_DOMAIN + next(DOMAINS) % (LAST_DOMAIN - FIRST_DOMAIN + 1)
+
+
 @pytest.fixture
 def ros_domain(monkeypatch):
     """
@@ -77,7 +82,7 @@ def ros_domain(monkeypatch):
 
     The domain is also exported for subprocesses.
     """
-    domain = FIRST_DOMAIN + next(DOMAINS) % (LAST_DOMAIN - FIRST_DOMAIN + 1)
+    domain = next_domain()
     monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
     monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     return domain

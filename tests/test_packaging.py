@@ -169,8 +169,8 @@ def test_fallback_errors_like_ros2run(shim_prefix):
     assert (proc.returncode, proc.stderr.strip()) == (1, "Package 'nonexistent_pkg' not found")
     proc = ros2(shim_prefix, 'run', 'cyl_control', 'no_such_exe')
     assert (proc.returncode, proc.stderr.strip()) == (1, 'No executable found')
-    proc = ros2(shim_prefix, 'topic', 'list')
-    assert proc.returncode == 1 and "'ros2 run' and 'ros2 pkg'" in proc.stderr
+    proc = ros2(shim_prefix, 'service', 'list')
+    assert proc.returncode == 1 and 'provides only ros2 run, ros2 pkg, ros2 node' in proc.stderr
 
 
 def test_fallback_pkg_verbs(shim_prefix):

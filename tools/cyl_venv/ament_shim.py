@@ -170,7 +170,7 @@ def install_ros2_fallback(prefix, python, search_path):
         )
     if target.exists() and not is_generated(target):
         return f'leaving {target} alone (not written by ament_shim)'
-    text = launcher_text(python, 'cyl_venv.ros2_fallback', 'main', 'ros2 fallback CLI (run, pkg)')
+    text = launcher_text(python, 'cyl_venv.ros2_fallback', 'main', 'ros2 fallback CLI')
     write_if_changed(target, text, 0o755)
     return f'no ros2 on PATH: installed the fallback {target}'
 
