@@ -169,3 +169,32 @@ def test_the_readme_recipe_with_a_recorder_records_the_whole_run(tmp_path, ros_d
     record, problems = read_record(bag)
     assert problems == [], logs
     assert len(record.time) == 1001 and record.time[0] == 0.0 and record.time[-1] == 1.0
+
+
+def test_cyl_run_processes_gives_the_composed_run_s_numbers(tmp_path, ros_domain, capfd):
+    arguments = ['run', '--controller', 'robust', '--mode', 'sign', '--param', 'k=1.5',
+                 '--duration', '1']
+    assert main([*arguments, '--out', str(tmp_path / 'composed')]) == 0
+    assert main([*arguments, '--processes', '--out', str(tmp_path / 'processes')]) == 0
+    table = capfd.readouterr().out.split('wrote')
+    assert table[0] == table[1].split('\n', 1)[1]  # the same table printed
+    composed, processes = (
+        json.loads((tmp_path / run / 'metrics.json').read_text())['runs'][0]
+        for run in ('composed', 'processes')
+    )
+    assert processes.pop('bag') == str(tmp_path / 'processes' / 'bag')
+    assert processes.pop('incomplete') is None
+    assert processes == {k: v for k, v in composed.items() if k != 'bag'}
+    logs = sorted(path.name for path in (tmp_path / 'processes' / 'logs').iterdir())
+    assert logs == ['parameters.yaml', 'plant.log', 'recorder.log', 'robust_controller.log',
+                    'trajectory.log']
+
+
+def test_cyl_run_processes_names_the_process_that_failed(tmp_path, ros_domain, capfd):
+    pushed_out = tmp_path / 'pushed_out.yaml'  # T_d drives the arm out of its workspace
+    pushed_out.write_text('disturbances:\n  external:\n    amplitude: [0.0, 5000.0, 0.0]\n')
+    assert main(['run', '--processes', '--controller', 'pid', '--scenario', str(pushed_out),
+                 '--out', str(tmp_path / 'out')]) == 1
+    error = capfd.readouterr().err.splitlines()[-1]
+    assert error.startswith('cyl: run failed: plant exited with 1: ') and 'left [-1, 2] m' in error
+    assert error.endswith(f'(log {tmp_path / "out" / "logs" / "plant.log"})')

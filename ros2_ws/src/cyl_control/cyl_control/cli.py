@@ -3,6 +3,7 @@
 
     cyl run --controller robust --mode sign --scenario paper --out out/run   (the ROS 2 graph)
     cyl run --offline --controller pid                                       (ROS-free engine)
+    cyl run --processes --controller pid     (one OS process per node, recorded, read back)
     cyl paper --out out/paper    (the paper's series, recorded: bags, figures, metrics, report)
     cyl analyze out/paper/bags/* --out out/analysis
     cyl replay out/paper/bags/robust --rate 2
@@ -73,6 +74,12 @@ def build_parser() -> argparse.ArgumentParser:
         default='paper',
         metavar='paper|nominal|FILE.yaml',
         help='scenario name or YAML file merged over paper (default: paper)',
+    )
+    run.add_argument(
+        '--processes',
+        action='store_true',
+        help='run the graph as one OS process per node, with the recorder (DIR/bag, DIR/logs '
+        'with --out); prints the metrics read back from the bag',
     )
     run.add_argument(
         '--param',
@@ -227,7 +234,12 @@ def _check_before_work(specs, args) -> None:
 
 
 def _run_rows(specs, args) -> list:
-    if not args.offline:
+    if getattr(args, 'processes', False):
+        from .processes import run_spec_processes
+
+        def runner(spec, overrides):
+            return run_spec_processes(spec, overrides, args.out)
+    elif not args.offline:
         from .graph import run_spec_graph
 
         runner = run_spec_graph
@@ -247,6 +259,8 @@ def _run(args) -> int:
         if args.controller != 'robust':
             raise ValueError('--mode applies to the robust controller only')
         overrides['mode'] = args.mode
+    if args.processes and args.offline:
+        raise ValueError('--processes and --offline exclude each other')
     specs = [RunSpec(args.controller, args.controller, args.scenario, overrides)]
     scenario_config = specs[0].build(_scenario_overrides(args))[0].config
     rows = _run_rows(specs, args)
