@@ -34,6 +34,7 @@ ROSDEP_KEYS = {
     'matplotlib': 'python3-matplotlib',
     'mcap': 'python3-mcap-pip',
     'rosbags': 'python3-rosbags-pip',
+    'foxglove': 'python3-foxglove-sdk-pip',
     'zstandard': 'python3-zstandard',
 }
 

@@ -5,6 +5,7 @@ Each ``cyl run --offline`` command of the README runs as written; each parameter
 node executables the values it states (their ``--help`` lists the values in effect).
 """
 
+import json
 from pathlib import Path
 import re
 import shlex
@@ -52,3 +53,20 @@ def test_example_parameters_are_the_nodes_values(example):
     ).stdout
     for name, value in parameters.items():
         assert f'\n  {name} = {value!r}\n' in listed, name
+
+
+def test_the_foxglove_layout_plots_the_bridged_topics_and_its_script_s_output():
+    layout = json.loads((ROOT / 'examples' / 'foxglove_layout.json').read_text())
+    (script,) = layout['userNodes'].values()
+    source = script['sourceCode']
+    assert 'inputs = ["/joint_states", "/desired"]' in source
+    output = re.search(r'output = "(\S+)"', source).group(1)
+    fields = set(re.search(r'type Output = \{(.*?)\}', source).group(1).replace(';', ' ').split())
+    paths = [p['value'] for plot in layout['configById'].values() for p in plot['paths']]
+    for path in paths:
+        topic, field = re.match(r'(/[\w/]+)\.(\w+)', path).groups()
+        assert (topic, field) == ('/joint_commands', 'effort') or (
+            topic == output and f'{field}:' in fields
+        ), path
+    assert sorted(re.findall(r'Plot!\w+', json.dumps(layout['layout']))) == sorted(
+        layout['configById'])

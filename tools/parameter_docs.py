@@ -13,6 +13,7 @@ import sys
 
 from cyl_control.controller_node import CONTROLLER_NODE_PARAMETERS
 from cyl_control.controllers import CONTROLLERS
+from cyl_msgs_util.foxglove_bridge import BRIDGE_PARAMETERS
 from cyl_msgs_util.node_support import RUN_PARAMETERS
 from cyl_msgs_util.player_node import PLAYER_PARAMETERS
 from cyl_msgs_util.recorder_node import RECORDER_PARAMETERS
@@ -131,6 +132,7 @@ def readme_tables() -> str:
     sections += [
         ('`recorder`', table(RECORDER_PARAMETERS)),
         ('`player`', table(PLAYER_PARAMETERS)),
+        ('`foxglove_bridge`', table(BRIDGE_PARAMETERS)),
     ]
     body = '\n\n'.join(f'#### {title}\n\n{text}' for title, text in sections)
     return f'{BEGIN}\n{body}\n{END}'

@@ -25,6 +25,7 @@ setup(
         'console_scripts': [
             'recorder = cyl_msgs_util.recorder_node:main',
             'player = cyl_msgs_util.player_node:main',
+            'foxglove_bridge = cyl_msgs_util.foxglove_bridge:main',
         ],
     },
 )

@@ -4,6 +4,7 @@
     cyl run --controller robust --mode sign --scenario paper --out out/run   (the ROS 2 graph)
     cyl run --offline --controller pid                                       (ROS-free engine)
     cyl run --processes --controller pid     (one OS process per node, recorded, read back)
+    cyl run --live --controller pid          (the graph served to Foxglove on ws://127.0.0.1:8765)
     cyl paper --out out/paper    (the paper's series, recorded: bags, figures, metrics, report)
     cyl analyze out/paper/bags/* --out out/analysis
     cyl replay out/paper/bags/robust --rate 2
@@ -80,6 +81,15 @@ def build_parser() -> argparse.ArgumentParser:
         action='store_true',
         help='run the graph as one OS process per node, with the recorder (DIR/bag, DIR/logs '
         'with --out); prints the metrics read back from the bag',
+    )
+    run.add_argument(
+        '--live',
+        nargs='?',
+        type=int,
+        const=8765,
+        metavar='PORT',
+        help='serve the (composed) run to Foxglove with foxglove_bridge on 127.0.0.1:PORT '
+        '(default 8765); the run starts once a client subscribes to /joint_states',
     )
     run.add_argument(
         '--param',
@@ -239,6 +249,11 @@ def _run_rows(specs, args) -> list:
 
         def runner(spec, overrides):
             return run_spec_processes(spec, overrides, args.out)
+    elif getattr(args, 'live', None) is not None:
+        from .processes import run_spec_live
+
+        def runner(spec, overrides):
+            return run_spec_live(spec, overrides, args.live)
     elif not args.offline:
         from .graph import run_spec_graph
 
@@ -259,8 +274,8 @@ def _run(args) -> int:
         if args.controller != 'robust':
             raise ValueError('--mode applies to the robust controller only')
         overrides['mode'] = args.mode
-    if args.processes and args.offline:
-        raise ValueError('--processes and --offline exclude each other')
+    if sum((args.processes, args.offline, args.live is not None)) > 1:
+        raise ValueError('--processes, --offline and --live exclude each other')
     specs = [RunSpec(args.controller, args.controller, args.scenario, overrides)]
     scenario_config = specs[0].build(_scenario_overrides(args))[0].config
     rows = _run_rows(specs, args)

@@ -10,6 +10,9 @@ state, clock and command, stops the other processes with SIGINT (the recorder fi
 and reads the bag back: the metrics are those of the composed run (``graph.run_spec_graph``). A
 process that fails, or a recording that lacks part of the run, is a RunFailed naming the log
 (the logs of a failed run are kept).
+
+``run_spec_live`` (``cyl run --live``) is the composed run served to Foxglove by a
+``foxglove_bridge`` process.
 """
 
 from __future__ import annotations
@@ -18,12 +21,14 @@ import contextlib
 from importlib import metadata
 import json
 from pathlib import Path
+import re
 import secrets
 import shutil
 import signal
 import subprocess
 import sys
 import tempfile
+import time
 
 from cyl_msgs_util import qos
 from cyl_msgs_util.node_support import spin_until
@@ -41,6 +46,7 @@ DISCOVERY_TIMEOUT = 60.0  #: wall time for the processes to start and subscribe 
 DRAIN_TIMEOUT = 30.0  #: wall time for the recorder to report the run's last messages [s]
 STOP_TIMEOUT = 30.0  #: wall time for a process to end after SIGINT [s]
 RECORDED = (qos.JOINT_STATES, qos.CLOCK, qos.JOINT_COMMANDS)
+LIVE_SETTLE_TIME = 1.0  #: wall time from a Foxglove client's subscription to the run [s]
 
 
 class NodeProcess:
@@ -178,3 +184,50 @@ def run_spec_processes(spec, scenario_overrides: dict | None = None, out: Path |
     scenario, controller = spec.build(scenario_overrides)
     row = spec.describe(controller, scenario) | {'bag': str(bag) if out else None}
     return record, row | metrics_of_recording(record, problems)
+
+
+@contextlib.contextmanager
+def foxglove_bridge(port: int, log: Path):
+    """Run a ``foxglove_bridge`` process on ``port`` during the block; yield its WebSocket URL."""
+    bridge = NodeProcess('foxglove_bridge', ['-p', f'port:={port}'], log)
+    try:
+        deadline = time.monotonic() + DISCOVERY_TIMEOUT
+        while not (served := re.search(r'serving (ws://\S+)', log.read_text(errors='replace'))):
+            if bridge.process.poll() is not None:
+                raise RunFailed(bridge.failed())
+            if time.monotonic() > deadline:
+                raise RunFailed(f'foxglove_bridge did not start (log {log})')
+            time.sleep(0.05)
+        yield served.group(1)
+    finally:
+        bridge.stop()
+
+
+def run_spec_live(spec, scenario_overrides: dict | None = None, port: int = 8765):
+    """
+    (record, metrics row) of a composed run served to Foxglove (``cyl run --live``).
+
+    A ``foxglove_bridge`` process serves the graph; the run starts ``LIVE_SETTLE_TIME`` s after
+    a client has subscribed to /joint_states (the bridge then subscribes), and is the composed
+    lockstep run, with its numbers.
+    """
+    from .graph import Graph
+
+    scenario, controller = spec.build(scenario_overrides)
+    with tempfile.TemporaryDirectory(prefix='cyl_live_') as logs, foxglove_bridge(
+        port, Path(logs) / 'foxglove_bridge.log'
+    ) as url, Graph(scenario, spec.controller, spec.overrides) as graph:
+        print(f'cyl: serving the run on {url}: open it in Foxglove (Open connection, Foxglove '
+              'WebSocket; layout examples/foxglove_layout.json); the run starts once a client '
+              'subscribes to /joint_states', file=sys.stderr, flush=True)
+
+        def bridged():
+            infos = graph.plant.get_subscriptions_info_by_topic(qos.JOINT_STATES)
+            return 'foxglove_bridge' in {info.node_name for info in infos}
+
+        spin_until(graph.executor, bridged, period=0.1)
+        # the plant sees the bridge's subscription before the bridge has matched the publisher
+        spin_until(graph.executor, lambda: False, LIVE_SETTLE_TIME)
+        record = graph.run()
+        time.sleep(LIVE_SETTLE_TIME)  # the bridge sends what it still holds
+    return record, spec.describe(controller, scenario) | {'bag': None} | record.metrics()
