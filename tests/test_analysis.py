@@ -20,6 +20,7 @@ from cyl_msgs_util import qos
 from cyl_msgs_util.bag_reader import TruncatedBagWarning
 from cyl_msgs_util.bag_writer import BagWriter, DEFAULT_CHUNK_SIZE, OfferedQos
 from cyl_msgs_util.conversions import desired_window_msg, joint_state_msg
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 import numpy as np
 import pytest
 
@@ -320,6 +321,31 @@ def test_run_figures(paper_runs, tmp_path):
     ]
     for path in paths:
         _assert_png(path)
+
+
+def test_figure_legends_sit_clear_of_the_traces_and_q_d_lies_beneath(paper_runs):
+    runs = {name: paper_runs[name][0] for name in report.COMPARISON_RUNS}
+    for draw in report.FIGURE_KINDS.values():
+        figure = draw(runs, 'title')
+        renderer = FigureCanvasAgg(figure).get_renderer()
+        (legend,) = figure.legends
+        box = legend.get_window_extent(renderer)
+        for axis in figure.axes:
+            assert axis.get_legend() is None
+            assert not box.overlaps(axis.get_window_extent(renderer))
+    desired, *actual = report.tracking_figure(runs, 'title').axes[0].get_lines()
+    assert desired.get_label() == 'desired $q_d$'
+    assert all(line.get_zorder() > desired.get_zorder() for line in actual)
+    assert all(line.get_linewidth() > desired.get_linewidth() for line in actual)
+
+
+def test_torque_zoom_does_not_magnify_a_smooth_window(paper_runs):
+    record = paper_runs['robust_linear'][0]
+    zoom = report.torque_figure({'robust_linear': record}, 'title').axes
+    for joint in range(3):
+        low, high = np.percentile(record.tau[:, joint], [1, 99])
+        limits = zoom[2 * joint + 1].get_ylim()
+        assert limits[1] - limits[0] >= report.ZOOM_MIN_FRACTION * (high - low) * (1 - 1e-12)
 
 
 def test_decimate_keeps_extremes_in_time_order():

@@ -25,7 +25,13 @@ from .metrics import SETTLING_THRESHOLD
 
 MAX_PLOT_POINTS = 2000  #: points per plotted line of a decimated series
 ZOOM_SPAN = 0.05  #: width of the full-resolution torque window [s]
+#: least height of a zoom panel's scale, as a fraction of the whole run's torque span (1st to 99th
+#: percentile): a smooth torque moving 0.1 N in the window stays a nearly flat line
+ZOOM_MIN_FRACTION = 0.1
 DPI = 100
+LEGEND_COLUMNS = 4  #: entries per row of a figure's legend, under its title
+LEGEND_ROW_HEIGHT = 0.25  #: [in]
+DESIRED_STYLE = {'color': '0.55', 'linewidth': 0.9, 'zorder': 1}  #: q_d: thin, grey, beneath
 
 JOINT_LABELS = ('$q_1$ [rad]', '$q_2$ [m]', '$q_3$ [m]')
 TORQUE_LABELS = (r'$\tau_1$ [N m]', r'$\tau_2$ [N]', r'$\tau_3$ [N]')
@@ -78,7 +84,10 @@ PAPER_FIGURES = (
         'Fig. 1: trajectory tracking with $u_r$ (sign S), c = 10, k = 1',
     ),
     PaperFigure(
-        2, 'fig02_torque_sign', 'torque', 'Fig. 2: control vector with $u_r$ (sign S): chattering'
+        2,
+        'fig02_torque_sign',
+        'torque',
+        'Fig. 2: control vector with $u_r$ (sign S), c = 10, k = 1: chattering',
     ),
     PaperFigure(
         3,
@@ -86,42 +95,44 @@ PAPER_FIGURES = (
         'tracking',
         'Fig. 3: trajectory tracking with $u_{rs}$, c = 10, k = 1',
     ),
-    PaperFigure(4, 'fig04_torque_linear', 'torque', 'Fig. 4: control vector with $u_{rs}$'),
+    PaperFigure(
+        4, 'fig04_torque_linear', 'torque', 'Fig. 4: control vector with $u_{rs}$, c = 10, k = 1'
+    ),
     PaperFigure(
         5,
         'fig05_tracking_nominal_k',
         'tracking',
-        'Fig. 5: trajectory tracking with $u_{rs}$ without uncertainties',
+        'Fig. 5: trajectory tracking with $u_{rs}$ (c = 10) without uncertainties',
     ),
     PaperFigure(
         6,
         'fig06_error_norm_nominal_k',
         'error_norm',
-        'Fig. 6: error norms with $u_{rs}$ without uncertainties',
+        'Fig. 6: error norms with $u_{rs}$ (c = 10) without uncertainties',
     ),
     PaperFigure(
         7,
         'fig07_tracking_uncertain_k',
         'tracking',
-        'Fig. 7: trajectory tracking with $u_{rs}$ and uncertainties',
+        'Fig. 7: trajectory tracking with $u_{rs}$ (c = 10) and uncertainties',
     ),
     PaperFigure(
         8,
         'fig08_error_norm_uncertain_k',
         'error_norm',
-        'Fig. 8: error norms with $u_{rs}$ and uncertainties',
+        'Fig. 8: error norms with $u_{rs}$ (c = 10) and uncertainties',
     ),
     PaperFigure(
         9,
         'fig09_tracking_comparison',
         'tracking',
-        'Fig. 9: trajectory tracking, robust vs PID, FOPID, adaptive optimal',
+        'Fig. 9: tracking, robust (c = 15, k = 1) vs PID, FOPID, adaptive optimal',
     ),
     PaperFigure(
         10,
         'fig10_error_norm_comparison',
         'error_norm',
-        'Fig. 10: error norms, robust vs PID, FOPID, adaptive optimal',
+        'Fig. 10: error norms, robust (c = 15, k = 1) vs the baselines',
     ),
 )
 
@@ -169,14 +180,19 @@ def decimate(time: np.ndarray, values: np.ndarray, max_points: int = MAX_PLOT_PO
     return time[picks], values[picks]
 
 
-def _figure(rows: int, columns: int, title: str, axes_height: float = 2.0):
+def _figure(
+    rows: int, columns: int, title: str, axes_height: float = 2.0, legend_entries: int = 0
+):
     """
     Return a figure of rows x columns axes with fixed margins [in].
 
-    The margins are fixed: constrained layout would double the drawing time.
+    The margins are fixed: constrained layout would double the drawing time. The top margin holds
+    the suptitle, a legend of ``legend_entries`` under it (``_legend``), and column titles.
     """
     left, right, bottom, row_gap, column_gap = 0.9, 0.2, 0.55, 0.45, 0.75
-    top = 0.65 if columns > 1 else 0.45  # room for the suptitle, and for column titles
+    top = (0.65 if columns > 1 else 0.45) + LEGEND_ROW_HEIGHT * math.ceil(
+        legend_entries / LEGEND_COLUMNS
+    )
     axes_width = 5.6 if columns == 1 else 4.3
     width = left + right + columns * axes_width + (columns - 1) * column_gap
     height = top + bottom + rows * axes_height + (rows - 1) * row_gap
@@ -193,25 +209,43 @@ def _figure(rows: int, columns: int, title: str, axes_height: float = 2.0):
     return figure, figure.subplots(rows, columns, squeeze=False)
 
 
+def _legend(figure: Figure, axis) -> None:
+    """Draw the legend of ``axis``'s lines under the figure's title, clear of every trace."""
+    handles, labels = axis.get_legend_handles_labels()
+    figure.legend(
+        handles,
+        labels,
+        loc='upper center',
+        bbox_to_anchor=(0.5, 1 - 0.4 / figure.get_figheight()),
+        ncols=min(len(labels), LEGEND_COLUMNS),
+        fontsize='small',
+        frameon=False,
+    )
+
+
 def tracking_figure(records: dict, title: str) -> Figure:
     """
     Return the tracking figure: one subplot per joint.
 
-    Each subplot has the desired (dashed, from the first run) and each run's actual q against t.
+    Each subplot has the desired (thin and grey beneath the runs, from the first run) and each
+    run's actual q against t; the legend is above the plots.
     """
-    figure, axes = _figure(3, 1, title)
+    figure, axes = _figure(3, 1, title, legend_entries=len(records) + 1)
     first = next(iter(records.values()))
     for joint, axis in enumerate(axes[:, 0]):
         axis.plot(
-            *decimate(first.time, first.q_d[:, joint]), 'k--', linewidth=1.4, label='desired $q_d$'
+            *decimate(first.time, first.q_d[:, joint]), label='desired $q_d$', **DESIRED_STYLE
         )
         for name, record in records.items():
             axis.plot(
-                *decimate(record.time, record.q[:, joint]), linewidth=1.0, label=run_label(name)
+                *decimate(record.time, record.q[:, joint]),
+                linewidth=1.2,
+                zorder=2,
+                label=run_label(name),
             )
         axis.set_ylabel(JOINT_LABELS[joint])
         axis.grid(alpha=0.3)
-    axes[0, 0].legend(fontsize='small', ncols=min(len(records) + 1, 3))
+    _legend(figure, axes[0, 0])
     axes[-1, 0].set_xlabel(TIME_LABEL)
     return figure
 
@@ -222,13 +256,28 @@ def _zoom_window(time: np.ndarray) -> np.ndarray:
     return np.abs(time - middle) <= 0.5 * ZOOM_SPAN
 
 
+def _zoom_limits(whole: np.ndarray, window: np.ndarray) -> tuple[float, float]:
+    """
+    Return y limits of a zoom panel showing ``window`` of the series ``whole``.
+
+    The scale spans at least ``ZOOM_MIN_FRACTION`` of the whole run's (1st to 99th percentile)
+    span, centred on the window, so a nearly constant window is drawn nearly flat.
+    """
+    low, high = np.percentile(whole, [1, 99])
+    least = ZOOM_MIN_FRACTION * (high - low) or 1.0
+    centre, span = 0.5 * (window.max() + window.min()), window.max() - window.min()
+    half = 0.5 * max(1.1 * span, least)
+    return centre - half, centre + half
+
+
 def torque_figure(records: dict, title: str) -> Figure:
     """
     Return the torque figure: one row per joint.
 
-    Each row has the whole run (decimated) and a full-resolution ZOOM_SPAN s window at mid-run.
+    Each row has the whole run (decimated) and a full-resolution ZOOM_SPAN s window at mid-run,
+    on a scale of at least ``ZOOM_MIN_FRACTION`` of the run's span (``_zoom_limits``).
     """
-    figure, axes = _figure(3, 2, title)
+    figure, axes = _figure(3, 2, title, legend_entries=len(records))
     for name, record in records.items():
         window = _zoom_window(record.time)
         for joint in range(3):
@@ -245,19 +294,24 @@ def torque_figure(records: dict, title: str) -> Figure:
             )
     for joint in range(3):
         axes[joint, 0].set_ylabel(TORQUE_LABELS[joint])
+        limits = [
+            _zoom_limits(record.tau[:, joint], record.tau[_zoom_window(record.time), joint])
+            for record in records.values()
+        ]
+        axes[joint, 1].set_ylim(min(low for low, _ in limits), max(high for _, high in limits))
         for axis in axes[joint]:
             axis.grid(alpha=0.3)
     axes[0, 0].set_title('whole run', fontsize='medium')
     axes[0, 1].set_title(f'{ZOOM_SPAN * 1e3:g} ms at mid-run, every sample', fontsize='medium')
-    axes[0, 0].legend(fontsize='small')
+    _legend(figure, axes[0, 0])
     for axis in axes[-1]:
         axis.set_xlabel(TIME_LABEL)
     return figure
 
 
 def error_norm_figure(records: dict, title: str) -> Figure:
-    """||e(t)|| of each run on a log axis."""
-    figure, axes = _figure(1, 1, title, axes_height=3.0)
+    """||e(t)|| of each run on a log axis, the legend above it."""
+    figure, axes = _figure(1, 1, title, axes_height=3.0, legend_entries=len(records))
     axis = axes[0, 0]
     for name, record in records.items():
         axis.plot(
@@ -269,7 +323,7 @@ def error_norm_figure(records: dict, title: str) -> Figure:
     axis.set_xlabel(TIME_LABEL)
     axis.set_ylabel(ERROR_NORM_LABEL)
     axis.grid(alpha=0.3, which='both')
-    axis.legend(fontsize='small')
+    _legend(figure, axis)
     return figure
 
 
