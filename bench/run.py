@@ -47,7 +47,8 @@ BENCH = Path(__file__).resolve().parent
 ROOT = BENCH.parent
 VENV_BIN = Path(sys.executable).parent
 SECTIONS = (
-    'offline', 'latency', 'batch', 'pingpong', 'refusal', 'graph', 'multiprocess', 'recorder'
+    'offline', 'latency', 'batch', 'pingpong', 'refusal', 'graph', 'bridge', 'multiprocess',
+    'recorder',
 )
 
 #: key -> (comparison, target) of the issue
@@ -57,6 +58,7 @@ TARGETS = {
     'graph_rtf_multiprocess': 3.0,
     'graph_steps_fraction_of_raw_pingpong': 0.4,
     'cli_run_rtf': 8.0,
+    'graph_rtf_idle_bridge_ratio': 0.9,
     'offline_rtf': 50.0,
     'batch_plant_steps_per_s': 5e6,
 }
@@ -73,6 +75,8 @@ DESCRIPTIONS = {
     'pingpong_roundtrips_per_s_events': 'two-node JointState round trips per s, EventsExecutor',
     'pingpong_roundtrips_per_s_raw': 'two-node JointState round trips per s, EventsExecutor, '
                                      'raw subscriptions republishing bytes',
+    'graph_rtf_idle_bridge_ratio': 'graph_rtf_composed with a foxglove_bridge process serving the '
+                                   'domain and no client / without it (runs alternated)',
     'cli_run_rtf': 'a whole `cyl run --duration 60` process (start-up included): simulated s '
                    'per wall s',
     'graph_steps_fraction_of_pingpong': 'graph_rtf_composed steps/s / '
@@ -624,6 +628,40 @@ def bench_graph(args, results, samples, domains):
 
 
 # -------------------------------------------------------------------------------------------
+# bridge
+
+
+def bench_bridge(args, results, samples, domains):
+    """
+    Measure the composed graph's real-time factor beside an idle foxglove_bridge and without.
+
+    The bridge (``cyl_control.processes.foxglove_bridge``, any free port) serves the run's domain;
+    with no client it subscribes nothing, so the ratio should be 1 but for the machine's noise.
+    Runs with and without alternate.
+    """
+    from cyl_control.processes import foxglove_bridge
+
+    scenario = paper_scenario(args.duration)
+    rtf = {'idle_bridge': [], 'alone': []}
+    with tempfile.TemporaryDirectory(prefix='cyl-bench-') as tmp:
+        for r in range(args.repeats):
+            domain = domains.take()
+            rtf['alone'].append(scenario.duration / graph_run(scenario, domain)[0])
+            os.environ['ROS_DOMAIN_ID'] = str(domain)
+            try:
+                with foxglove_bridge(0, Path(tmp) / f'bridge_{r}.log'):
+                    time.sleep(2.0)  # the bridge has discovered the domain's topics
+                    rtf['idle_bridge'].append(scenario.duration / graph_run(scenario, domain)[0])
+            finally:
+                del os.environ['ROS_DOMAIN_ID']
+            say(f'bridge {r + 1}/{args.repeats}: alone {rtf["alone"][-1]:.1f}x, idle bridge '
+                f'{rtf["idle_bridge"][-1]:.1f}x')
+    results['graph_rtf_idle_bridge_ratio'] = median(rtf['idle_bridge']) / median(rtf['alone'])
+    samples['graph_rtf_idle_bridge'], samples['graph_rtf_alone'] = (
+        rtf['idle_bridge'], rtf['alone'])
+
+
+# -------------------------------------------------------------------------------------------
 # multiprocess
 
 
@@ -921,6 +959,7 @@ def flat_rows(results: dict) -> list:
         'graph_rtf_composed',
         'graph_rtf_multiprocess',
         'cli_run_rtf',
+        'graph_rtf_idle_bridge_ratio',
         'pingpong_roundtrips_per_s_single_threaded',
         'pingpong_roundtrips_per_s_events',
         'pingpong_roundtrips_per_s_raw',
@@ -1069,6 +1108,7 @@ def main(argv=None) -> int:
         'pingpong': lambda: bench_pingpong(args, results, samples, domains),
         'refusal': lambda: bench_refusal(args, results, samples, domains),
         'graph': lambda: bench_graph(args, results, samples, domains),
+        'bridge': lambda: bench_bridge(args, results, samples, domains),
         'multiprocess': lambda: bench_multiprocess(args, results, samples, domains),
         'recorder': lambda: bench_recorder(args, results, samples, domains),
     }

@@ -112,8 +112,9 @@ def test_node_and_topic_list_and_info(live):
     assert ros2('topic', 'info', '/joint_commands', *SPIN).stdout == (
         'Type: sensor_msgs/msg/JointState\nPublisher count: 1\nSubscription count: 0\n'
     )
-    verbose = ros2('topic', 'info', '-v', '/probe', *SPIN).stdout
-    assert 'Publisher count: 1\n\nNode name: talker\nNode namespace: /\n' in verbose
+    proc = ros2('topic', 'info', '-v', '/probe', *SPIN)
+    verbose = proc.stdout
+    assert 'Publisher count: 1\n\nNode name: talker\nNode namespace: /\n' in verbose, proc.stderr
     assert 'Endpoint type: PUBLISHER' in verbose and 'Reliability: RELIABLE' in verbose
     unknown = ros2('topic', 'info', '/nothing', *SPIN)
     assert (unknown.returncode, unknown.stderr) == (1, "Unknown topic '/nothing'\n")
@@ -207,13 +208,18 @@ def test_bag_record_info_reindex_play(live, tmp_path):
     assert ros2('bag', 'reindex', str(bag)).returncode == 0
     assert ros2('bag', 'info', str(bag)).stdout.split('Messages:')[1] == info.split('Messages:')[1]
 
-    live.talking.clear()  # from now on /probe carries only what the bag plays
-    time.sleep(0.5)  # a message already on its way
+    live.talking.clear()  # from now on /probe carries what the bag plays (and a late live one)
+    time.sleep(0.5)
     live.heard.clear()
-    play = ros2('bag', 'play', str(bag), '--rate', '4', '--delay', '2')
+    # --delay: time for the talker to discover the player's publisher on a loaded machine
+    play = ros2('bag', 'play', str(bag), '--rate', '4', '--delay', '5')
     assert play.returncode == 0, play.stderr
-    wait_for(lambda: len(live.heard) >= len(stamps), f'{len(stamps)} played messages')
-    assert live.heard == stamps
+
+    def played():  # a live message sent after the recording has a later stamp
+        return [stamp for stamp in live.heard if stamp <= stamps[-1]]
+
+    wait_for(lambda: len(played()) >= len(stamps), f'{len(stamps)} played messages')
+    assert played() == stamps
     live.talking.set()
 
 

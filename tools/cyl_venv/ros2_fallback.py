@@ -225,7 +225,9 @@ def topic_list(args):
 
 def topic_info(args):
     """``ros2 topic info``."""
-    with graph_node(args) as (node, _):
+    with graph_node(args) as (node, executor):
+        # a topic not seen yet gets another --spin-time (a loaded machine discovers slowly)
+        spin_for(executor, args.spin_time, lambda: args.topic_name in dict(topic_types(node)))
         types = dict(topic_types(node)).get(args.topic_name)
         if types is None:
             return f"Unknown topic '{args.topic_name}'"
