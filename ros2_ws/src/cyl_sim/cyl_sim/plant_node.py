@@ -242,7 +242,8 @@ class PlantNode(Node):
         if self.failure is None:
             self.get_logger().info(f'run complete at t = {self.plant.time_ns / 1e9:g} s')
             return
-        if self.stepper.gate.refused:
+        # a duplicate (a resent state answered twice) is harmless: it names no publisher
+        if any(n for reason, n in self.stepper.gate.refused.items() if reason != 'duplicate'):
             self.stepper.failure += (
                 f'; publishers on {qos.JOINT_COMMANDS}: {publishers_of(self, qos.JOINT_COMMANDS)}'
             )
