@@ -98,23 +98,40 @@ def ros2(*args: str, timeout: float = 60.0) -> subprocess.CompletedProcess:
     )
 
 
+def ros2_discovered(holds, *args: str) -> subprocess.CompletedProcess:
+    """Run ``ros2 *args`` again (up to 5 times) until ``holds(output)``: discovery may lag."""
+    for _ in range(5):
+        proc = ros2(*args)
+        if holds(proc.stdout):
+            break
+    return proc
+
+
 def test_node_and_topic_list_and_info(live):
-    nodes = ros2('node', 'list', *SPIN).stdout.splitlines()
-    assert {'/controller_host', '/talker'} <= set(nodes)
+    expected_nodes = {'/controller_host', '/talker'}
+    nodes = ros2_discovered(
+        lambda out: expected_nodes <= set(out.splitlines()), 'node', 'list', *SPIN
+    ).stdout.splitlines()
+    assert expected_nodes <= set(nodes)
     assert not [name for name in nodes if name.startswith('/_')]  # hidden: its own node
     assert any(name.startswith('/_ros2cli_') for name in ros2('node', 'list', '-a').stdout.split())
-    topics = ros2('topic', 'list', '-t', *SPIN).stdout.splitlines()
-    assert {
+    expected_topics = {
         '/probe [sensor_msgs/msg/JointState]',
         '/joint_commands [sensor_msgs/msg/JointState]',
         '/desired [trajectory_msgs/msg/JointTrajectory]',
-    } <= set(topics)
-    assert ros2('topic', 'info', '/joint_commands', *SPIN).stdout == (
-        'Type: sensor_msgs/msg/JointState\nPublisher count: 1\nSubscription count: 0\n'
-    )
-    proc = ros2('topic', 'info', '-v', '/probe', *SPIN)
+    }
+    topics = ros2_discovered(
+        lambda out: expected_topics <= set(out.splitlines()), 'topic', 'list', '-t', *SPIN
+    ).stdout.splitlines()
+    assert expected_topics <= set(topics)
+    info = 'Type: sensor_msgs/msg/JointState\nPublisher count: 1\nSubscription count: 0\n'
+    assert ros2_discovered(
+        lambda out: out == info, 'topic', 'info', '/joint_commands', *SPIN
+    ).stdout == info
+    talker = 'Publisher count: 1\n\nNode name: talker\nNode namespace: /\n'
+    proc = ros2_discovered(lambda out: talker in out, 'topic', 'info', '-v', '/probe', *SPIN)
     verbose = proc.stdout
-    assert 'Publisher count: 1\n\nNode name: talker\nNode namespace: /\n' in verbose, proc.stderr
+    assert talker in verbose, proc.stderr
     assert 'Endpoint type: PUBLISHER' in verbose and 'Reliability: RELIABLE' in verbose
     unknown = ros2('topic', 'info', '/nothing', *SPIN)
     assert (unknown.returncode, unknown.stderr) == (1, "Unknown topic '/nothing'\n")
