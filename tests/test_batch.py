@@ -149,6 +149,7 @@ def test_every_batched_controller_is_its_scalar_law_per_column(scenario, name):
     varied = {
         'robust': [{'k': 0.5}, {'k': 1.0}, {'k': 2.0, 'c': 12.0}],
         'pid': [{'kp': 10.0}, {'kp': 20.0, 'ki': 0.0}, {'kd': 40.0}],
+        'computed_torque': [{'kp': 100.0}, {'kd': 10.0, 'ki': 5.0}, {'k': 2.0}],
     }[name]
     controllers = [make_controller(name, scenario, **params) for params in varied]
     batched = batch_controller(scenario, controllers)

@@ -34,6 +34,41 @@ def test_pid_law(paper):
     assert np.allclose(tau, expected)
 
 
+def test_computed_torque_law_is_its_closed_form(paper):
+    controller = make_controller('computed_torque', paper, kp=400.0, kd=40.0, ki=10.0)
+    q, dq = np.array(STATE['q']), np.array([0.2, -0.1, 0.3])
+    q_d, dq_d, ddq_d = (np.array(STATE[name]) for name in ('q_d', 'dq_d', 'ddq_d'))
+    e, de = q_d - q, dq_d - dq
+    a = ddq_d + 40.0 * de + 400.0 * e + 10.0 * e * paper.period
+    radial = 5.0  # m2 + 4 m3 of the nominal model
+    expected = [
+        (1.0 + radial * q[1] ** 2) * a[0] + radial * q[1] * (dq[1] * dq_d[0] + dq[0] * dq_d[1]),
+        radial * a[1] - radial * q[1] * dq[0] * dq_d[0],
+        a[2] - 9.81,
+    ]
+    np.testing.assert_allclose(controller.compute(0.0, q, dq, q_d, dq_d, ddq_d), expected)
+
+
+def test_computed_torque_defaults_to_the_robust_effective_pd(paper):
+    controller = make_controller('computed_torque', paper)
+    bounds = robust_bounds(paper, 15.0)
+    times = np.arange(paper.num_ticks + 1) * paper.period
+    samples = [paper.trajectory.sample(t) for t in times]
+    mean_bound = np.mean(
+        [
+            bounds['rho'] * np.linalg.norm(ddq_d)
+            + (bounds['alpha'] + bounds['beta']) * np.linalg.norm(dq_d)
+            + bounds['phi']
+            for _, dq_d, ddq_d in samples
+        ]
+    )
+    assert controller.values['kd'] == pytest.approx(mean_bound, rel=1e-12)
+    assert controller.values['kp'] == pytest.approx(15.0 * mean_bound, rel=1e-12)
+    doubled = make_controller('computed_torque', paper, k=2.0, c=10.0)
+    assert doubled.values['kd'] == pytest.approx(2.0 * mean_bound, rel=1e-12)
+    assert doubled.values['kp'] == pytest.approx(20.0 * mean_bound, rel=1e-12)
+
+
 def test_robust_law_by_mode(paper):
     error = np.subtract(STATE['q_d'], STATE['q'])
     error_rate = np.subtract(STATE['dq_d'], STATE['dq'])

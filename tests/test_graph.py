@@ -31,6 +31,7 @@ CASES = [
     ('pid', {}),
     ('fopid', {}),
     ('adaptive_optimal', {}),
+    ('computed_torque', {'ki': 50.0}),
 ]
 
 

@@ -28,6 +28,7 @@ setup(
             'pid_controller = cyl_control.controller_node:pid_main',
             'fopid_controller = cyl_control.controller_node:fopid_main',
             'adaptive_optimal_controller = cyl_control.controller_node:adaptive_optimal_main',
+            'computed_torque_controller = cyl_control.controller_node:computed_torque_main',
             'controller_host = cyl_control.controller_node:host_main',
             'cyl = cyl_control.cli:main',
         ],

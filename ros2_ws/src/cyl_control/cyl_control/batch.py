@@ -3,19 +3,20 @@ Batch engine: many instances of one scenario's closed loop integrated together.
 
 The integration is vectorised over the batch. An instance is the scenario with its own true mass
 scale (``true_mass_scale``: J13, m2, m3 = scale x nominal) and its own controller constants
-(robust: mode, k, c, ...; pid: kp, ki, kd). Every instance runs exactly the tick sequence of the
-offline engine (``engine.run_offline``): at t_k the controller's torque for (q_k, dq_k) and the
-desired at t_k, clamped to the plant's torque limits (``cyl_sim.safety.SafetyLimits``), is held
-over [t_k, t_k+1) with RK4 (``cyl_sim.integrator.rk4_step``, ``substeps`` per period). The results
-equal running each instance alone through the offline engine (tests/test_batch.py: every state to
-1e-9).
+(robust: mode, k, c, ...; pid and computed_torque: kp, ki, kd). Every instance runs exactly the
+tick sequence of the offline engine (``engine.run_offline``): at t_k the controller's torque for
+(q_k, dq_k) and the desired at t_k, clamped to the plant's torque limits
+(``cyl_sim.safety.SafetyLimits``), is held over [t_k, t_k+1) with RK4
+(``cyl_sim.integrator.rk4_step``, ``substeps`` per period). The results equal running each
+instance alone through the offline engine (tests/test_batch.py: every state to 1e-9).
 
 Arrays are joint-major: a batch state is (6, B) (q1..q3, dq1..dq3 rows), torques (3, B);
 per-instance constants are (B,) arrays broadcasting along the joint axis. The scalar modules' code
 does the work wherever it is written for arrays: the plant is ``Manipulator.joint_acceleration``
 with per-instance masses (``LumpedParameters`` of arrays), the robust law is
 ``RobustController.torque`` (written per component) with the derived constants of ``robust_bounds``
-(through ``from_scenario``), and PID is ``PidController.torque``; both unchanged.
+(through ``from_scenario``), PID is ``PidController.torque`` and computed torque
+``ComputedTorqueController.torque``; all unchanged.
 
 Those axes stay inside the engine; what leaves it has the axes of ``engine.RunRecord``: with
 ``record=True`` the result's ``record`` is one RunRecord of the batch, signals (B, N+1, 3), and
@@ -48,6 +49,7 @@ from cyl_sim.safety import SafetyLimits
 import numpy as np
 
 from .controllers import make_controller
+from .controllers.computed_torque import ComputedTorqueController
 from .controllers.pid import PidController
 from .controllers.robust import RobustController
 from .engine import RunRecord
@@ -155,7 +157,17 @@ class BatchPid(BatchController, PidController):
         self.error_integral = np.zeros((3, self.size))
 
 
-BATCH_CLASSES = {cls.name: cls for cls in (BatchRobust, BatchPid)}
+class BatchComputedTorque(BatchController, ComputedTorqueController):
+    """``ComputedTorqueController`` (its ``torque``), (B,) gains and a (3, B) error integral."""
+
+    def reset(self) -> None:
+        self.error_integral = np.zeros((3, self.size))
+
+    def torque(self, t, q, dq, q_d, dq_d, ddq_d):
+        return np.array(super().torque(t, q, dq, q_d, dq_d, ddq_d))
+
+
+BATCH_CLASSES = {cls.name: cls for cls in (BatchRobust, BatchPid, BatchComputedTorque)}
 BATCH_CONTROLLERS = tuple(BATCH_CLASSES)
 
 

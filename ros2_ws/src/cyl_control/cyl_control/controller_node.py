@@ -4,11 +4,12 @@ Controller node shell: hosts any controller of ``cyl_control.controllers``.
 The hosted controller answers /joint_states with /joint_commands.
 
 Each executable (``robust_controller``, ``pid_controller``, ``fopid_controller``,
-``adaptive_optimal_controller``) is this node with its ``controller`` parameter preset;
-``controller_host`` starts with the robust controller. Every controller constant is the parameter
-``<controller>.<name>`` (e.g. ``robust.mode``, ``pid.kp``), declared with its description and
-range. Setting ``controller`` or a gain of the active controller at run time hands over to the new
-controller bumplessly (``cyl_control.switching``); an invalid value is refused with the reason.
+``adaptive_optimal_controller``, ``computed_torque_controller``) is this node with its
+``controller`` parameter preset; ``controller_host`` starts with the robust controller. Every
+controller constant is the parameter ``<controller>.<name>`` (e.g. ``robust.mode``, ``pid.kp``),
+declared with its description and range. Setting ``controller`` or a gain of the active controller
+at run time hands over to the new controller bumplessly (``cyl_control.switching``); an invalid
+value is refused with the reason.
 
 The node takes states and desired only of its run (``run_id``, their header.frame_id; a state of
 another run is refused from its header, before it is deserialised) and stamps its commands with
@@ -264,4 +265,5 @@ robust_main = _main_for('robust')
 pid_main = _main_for('pid')
 fopid_main = _main_for('fopid')
 adaptive_optimal_main = _main_for('adaptive_optimal')
+computed_torque_main = _main_for('computed_torque')
 host_main = _main_for('robust', 'controller_host')

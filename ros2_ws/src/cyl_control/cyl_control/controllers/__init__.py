@@ -2,6 +2,7 @@
 
 from .adaptive_optimal import AdaptiveOptimalController
 from .base import Controller, controller_schema
+from .computed_torque import ComputedTorqueController
 from .fopid import FopidController
 from .pid import PidController
 from .robust import RobustController
@@ -9,7 +10,13 @@ from .robust import RobustController
 
 CONTROLLERS = {
     cls.name: cls
-    for cls in (RobustController, PidController, FopidController, AdaptiveOptimalController)
+    for cls in (
+        RobustController,
+        PidController,
+        FopidController,
+        AdaptiveOptimalController,
+        ComputedTorqueController,
+    )
 }
 
 

@@ -5,7 +5,7 @@ controller_node:
     type: string
     description: "the active controller; default: the executable's (controller_host: robust)"
     validation:
-      one_of<>: [["robust", "pid", "fopid", "adaptive_optimal"]]
+      one_of<>: [["robust", "pid", "fopid", "adaptive_optimal", "computed_torque"]]
   handover_time:
     type: double
     default_value: 0.1

@@ -1,0 +1,79 @@
+"""
+Computed-torque baseline: the robust law's nominal feed-forward with a PD (and optional I) on M0.
+
+The textbook law (Spong, Hutchinson and Vidyasagar, Robot Modeling and Control, ch. 8; Lynch and
+Park, Modern Robotics, ch. 11.4), with the nominal model M0, C0, G0 the robust law uses (Eq. 8):
+
+    e = q_d - q,  de = dq_d - dq                                            (Eq. 10)
+    a = ddq_d + kd de + kp e + ki integral(e) dt
+    tau = M0(q) a + C0(q, dq) dq_d + G0                                     (Eq. 8's form)
+
+so it differs from the robust law (Eq. 27-29, 37) only in u: a fixed PD in place of the
+state-dependent k ||u_eq|| S. Unset, kd and kp are the robust law's effective PD at the constants
+``c`` and ``k``: in ``linear`` mode u = k ||u_eq|| (de + c e), and along the desired trajectory
+(e = 0, dq = dq_d) ||u_eq|| of Eq. 29 is rho ||ddq_d|| + (alpha + beta) ||dq_d|| + phi; its mean
+over the run's control ticks, times k, is kd, and kp = c kd. The comparison with the robust law at
+these gains isolates what the robust term adds. The integral is the rectangle sum including the
+current sample, as the PID's.
+"""
+
+from __future__ import annotations
+
+from cyl_sim.integrator import seconds
+from cyl_sim.model import rigid_body_torque
+import numpy as np
+
+from .base import Controller, controller_schema
+from .robust import robust_bounds
+
+
+def robust_effective_gain(scenario, c: float, k: float) -> float:
+    """
+    Return k times the mean ||u_eq|| of Eq. 29 along the desired trajectory [1/s].
+
+    With e = 0 and dq = dq_d, over the control ticks t_k = k h of ``scenario``; rho, alpha, beta,
+    phi are the robust law's defaults for ``c`` (``robust_bounds``).
+    """
+    bounds = robust_bounds(scenario, c)
+    total = 0.0
+    count = scenario.num_ticks + 1
+    for tick in range(count):
+        _, dq_d, ddq_d = scenario.trajectory.sample(seconds(tick * scenario.period_ns))
+        total += (
+            bounds['rho'] * float(np.linalg.norm(ddq_d))
+            + (bounds['alpha'] + bounds['beta']) * float(np.linalg.norm(dq_d))
+            + bounds['phi']
+        )
+    return k * total / count
+
+
+class ComputedTorqueController(Controller):
+    """Nominal computed torque with PD(+I) gains on the acceleration (module docstring)."""
+
+    name = 'computed_torque'
+    schema = controller_schema(name)
+
+    @classmethod
+    def defaults(cls, scenario, overrides=None) -> dict:
+        values = super().defaults(scenario) | (overrides or {})
+        if 'kd' not in values:
+            values['kd'] = robust_effective_gain(scenario, values['c'], values['k'])
+        if 'kp' not in values:
+            values['kp'] = values['c'] * values['kd']
+        return values
+
+    def __init__(self, scenario, params):
+        super().__init__(scenario, params)
+        self.reset()
+
+    def reset(self) -> None:
+        self.error_integral = np.zeros(3)
+
+    def torque(self, t, q, dq, q_d, dq_d, ddq_d):
+        error = q_d - q
+        self.error_integral = self.error_integral + error * self.period
+        gains = self.params
+        acceleration = (
+            ddq_d + gains.kd * (dq_d - dq) + gains.kp * error + gains.ki * self.error_integral
+        )
+        return rigid_body_torque(self.nominal, q, dq, dq_d, acceleration)
