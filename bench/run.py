@@ -144,6 +144,7 @@ class SolveIvpPlant:
         self.scenario, self.rtol, self.atol = scenario, rtol, atol
         self.state = np.concatenate((scenario.q0, scenario.dq0))
         self.tick = 0
+        self.applied_torque = np.zeros(3)
 
     @property
     def time_ns(self):
@@ -170,6 +171,7 @@ class SolveIvpPlant:
         self.state = solve_ivp(
             derivative, span, self.state, method='RK45', rtol=self.rtol, atol=self.atol
         ).y[:, -1]
+        self.applied_torque = np.asarray(tau, dtype=float)
         self.tick += 1
 
 

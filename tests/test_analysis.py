@@ -129,22 +129,20 @@ def write_run_bag(
 
 
 def _assert_records_equal(actual, expected):
-    for field in dataclasses.fields(expected):
-        np.testing.assert_array_equal(
-            getattr(actual, field.name), getattr(expected, field.name), err_msg=field.name
-        )
+    for name in ('time',) + expected.signal_names:
+        np.testing.assert_array_equal(getattr(actual, name), getattr(expected, name), err_msg=name)
 
 
 def _prefix(record, count):
     return type(record)(
-        **{field.name: getattr(record, field.name)[:count] for field in dataclasses.fields(record)}
+        **{name: getattr(record, name)[:count] for name in ('time',) + record.signal_names}
     )
 
 
 def _without_ticks(record, ticks):
     keep = np.setdiff1d(np.arange(len(record.time)), list(ticks))
     return type(record)(
-        **{field.name: getattr(record, field.name)[keep] for field in dataclasses.fields(record)}
+        **{name: getattr(record, name)[keep] for name in ('time',) + record.signal_names}
     )
 
 
@@ -246,7 +244,9 @@ def test_torque_other_than_the_command_warns(paper_runs, period_ns, tmp_path):
     with pytest.warns(
         UserWarning, match=r'in 1 of 1000 periods the plant applied .* t = 0\.501 s'
     ):
-        _assert_records_equal(record_from_bag(path), record)
+        read = record_from_bag(path)
+    np.testing.assert_array_equal(read.tau_applied[1:], applied[:-1])  # the states' effort
+    _assert_records_equal(dataclasses.replace(read, tau_applied=record.tau_applied), record)
 
 
 def test_bag_without_commands_is_refused(paper_runs, period_ns, tmp_path):

@@ -111,7 +111,9 @@ def test_batch_record_metrics_are_the_per_run_metrics(batch):
     metrics = record.metrics()
     assert isinstance(metrics, list) and len(metrics) == len(INSTANCES)
     assert metrics == [
-        compute_metrics(record.time, record.q_d[i] - record.q[i], record.tau[i])
+        compute_metrics(
+            record.time, record.q_d[i] - record.q[i], record.tau[i], record.tau_applied[i]
+        )
         for i in range(len(INSTANCES))
     ]
     assert metrics == batch.metrics
@@ -180,12 +182,17 @@ def test_streaming_metrics_on_random_signals():
     error[200:, :, 1] *= 0.01  # instance 1 settles, at tick 200
     error[:, :, 2] *= 0.01  # instance 2 is always settled
     torque = rng.normal(scale=50.0, size=(count, 3, size))
-    streaming = StreamingMetrics(size)
+    limit = (60.0, 40.0, 80.0)
+    applied = np.clip(rng.normal(scale=50.0, size=(count, 3, size)), -40.0, 40.0)
+    streaming = StreamingMetrics(size, limit)
     for k in range(count):
-        streaming.update(time[k], error[k], torque[k])
+        streaming.update(time[k], error[k], torque[k], applied[k])
     arrays = streaming.result(1_000_000)
+    assert 0.0 < arrays['saturation_fraction'][1].min() < 1.0  # joint 2 saturates at times
     for i in range(size):
-        expected = compute_metrics(time, error[:, :, i], torque[:, :, i])
+        expected = compute_metrics(
+            time, error[:, :, i], torque[:, :, i], applied[:, :, i], limit
+        )
         for key in METRIC_KEYS:
             value = arrays[key][..., i]
             if expected[key] is None:

@@ -10,7 +10,9 @@ from cyl_msgs_util.bag_writer import BagWriter
 import pytest
 
 
-RUN_KEYS = {'name', 'controller', 'mode', 'k', 'c', 'scenario', 'uncertain', 'bag'} | set(
+RUN_KEYS = {
+    'name', 'controller', 'mode', 'k', 'c', 'scenario', 'uncertain', 'torque_limit', 'bag'
+} | set(
     METRIC_KEYS
 )
 

@@ -15,6 +15,7 @@ from cyl_control.graph import Graph, isolated_context, run_graph
 from cyl_msgs_util import qos
 from cyl_msgs_util.node_support import ConfigurationError
 from cyl_sim.safety import RunFailed
+from cyl_sim.scenario import load_scenario
 import numpy as np
 import pytest
 import rclpy
@@ -42,9 +43,26 @@ def test_lockstep_graph_equals_offline_engine(paper, ros_domain, controller, ove
     scenario = short(paper, 0.4)
     graph = run_graph(scenario, controller, overrides, domain_id=ros_domain, timeout=60)
     offline = run_offline(scenario, make_controller(controller, scenario, **overrides))
-    for name in ('q', 'dq', 'q_d', 'dq_d', 'ddq_d', 'tau'):
+    for name in ('q', 'dq', 'q_d', 'dq_d', 'ddq_d', 'tau', 'tau_applied'):
         assert np.max(np.abs(getattr(graph, name) - getattr(offline, name))) <= 1e-9, name
     assert graph.metrics() == offline.metrics()
+
+
+NON_IDEAL = {
+    'sensor': {'noise': {'enabled': True, 'seed': 11}, 'quantization': {'enabled': True}},
+    'actuator': {'saturation': {'enabled': True, 'limit': [40.0, 60.0, 30.0]}, 'delay_periods': 1},
+}
+
+
+@pytest.mark.parametrize('controller', ['robust', 'computed_torque'])
+def test_lockstep_graph_equals_offline_engine_with_non_idealities(ros_domain, controller):
+    scenario = load_scenario(NON_IDEAL | {'duration': 0.4})
+    graph = run_graph(scenario, controller, {}, domain_id=ros_domain, timeout=60)
+    offline = run_offline(scenario, make_controller(controller, scenario))
+    for name in ('q', 'dq', 'tau', 'tau_applied'):
+        assert np.max(np.abs(getattr(graph, name) - getattr(offline, name))) <= 1e-9, name
+    metrics = graph.metrics()
+    assert metrics == offline.metrics() and max(metrics['saturation_fraction']) > 0.0
 
 
 def run_with_switch(scenario, domain, handover_time, switch_tick=500):

@@ -79,7 +79,7 @@ def test_each_refusal_reason_is_counted_and_reordered_names_are_mapped():
         assert stepper.offer(0.0, stamp, names, effort).refusal == reason
         assert stepper.gate.refused[reason] == 1 and stepper.plant.tick == 0
     assert stepper.offer(0.0, 0, ['joint3', 'joint2', 'joint1'], [3.0, 2.0, 1.0]) == (True, None)
-    assert stepper.plant.tick == 1 and stepper.applied_torque.tolist() == [1.0, 2.0, 3.0]
+    assert stepper.plant.tick == 1 and stepper.held_torque.tolist() == [1.0, 2.0, 3.0]
     assert stepper.offer(0.0, 0, NAMES, [1.0, 2.0, 3.0]).refusal == 'duplicate'  # a re-answer
     assert stepper.offer(0.0, -period, NAMES, [3.0, 2.0, 1.0]).refusal == 'stale'
     assert stepper.offer(period, period, NAMES, [1, 2, 3], run_id='other').refusal == 'foreign_run'
@@ -100,7 +100,7 @@ def test_a_second_controller_of_the_run_ends_it_and_another_run_is_refused():
 def test_torque_is_clamped_and_saturation_counted():
     stepper = PlantStepper(SHORT_PAPER, SafetyLimits(torque_limit=(5.0, 5.0, 5.0)))
     stepper.offer(0.0, 0, NAMES, [100.0, -100.0, 1.0])
-    assert stepper.applied_torque.tolist() == [5.0, -5.0, 1.0] and stepper.gate.saturated == 1
+    assert stepper.held_torque.tolist() == [5.0, -5.0, 1.0] and stepper.gate.saturated == 1
 
 
 def test_lockstep_equals_the_integrator_and_the_last_tick_command_ends_the_run():
@@ -154,20 +154,20 @@ def test_free_running_applies_the_newest_command_holds_it_then_the_watchdog_acts
     stepper.start(0.0)
     # applied at the next timer tick
     assert stepper.offer(0.0, 0, NAMES, [1.0, 2.0, 3.0]) == (False, None)
-    assert stepper.on_timer(0.001) is True and stepper.applied_torque.tolist() == [1.0, 2.0, 3.0]
+    assert stepper.on_timer(0.001) is True and stepper.held_torque.tolist() == [1.0, 2.0, 3.0]
     assert stepper.offer(0.0, 0, NAMES, [1.0, 2.0, 3.0]).refusal == 'duplicate'
     for now in (0.002, 0.003):  # held while the state answered (t = 0) is at most 2 periods old
         stepper.on_timer(now)
-        assert stepper.applied_torque.tolist() == [1.0, 2.0, 3.0] and not stepper.watchdog_active
+        assert stepper.held_torque.tolist() == [1.0, 2.0, 3.0] and not stepper.watchdog_active
     taken_over = stepper.plant.q, stepper.plant.dq
     stepper.on_timer(0.004)  # at t = 3 periods the command is older than command_timeout
     safe = {'gravity': gravity_vector(scenario.nominal), 'zero': np.zeros(3),
             'hold': hold_torque(scenario.nominal, taken_over[0], *taken_over)}[safe_action]
-    assert stepper.watchdog_active and np.array_equal(stepper.applied_torque, safe)
+    assert stepper.watchdog_active and np.array_equal(stepper.held_torque, safe)
     assert stepper.watchdog_since_ns == 3 * period
     assert stepper.offer(0.0, 3 * period, NAMES, [4.0, 5.0, 6.0]).refusal is None
     stepper.on_timer(0.005)
-    assert not stepper.watchdog_active and stepper.applied_torque.tolist() == [4.0, 5.0, 6.0]
+    assert not stepper.watchdog_active and stepper.held_torque.tolist() == [4.0, 5.0, 6.0]
 
 
 def point(value):

@@ -235,7 +235,17 @@ def read_record(path) -> tuple[RunRecord, list]:
     tau = np.array([commands[tick][2] for tick in tick_stamps])
     _warn_unapplied(path, ticks, regular, tau, applied)
     time = np.array([seconds(tick) for tick in tick_stamps])
-    return RunRecord(time=time, q=q, dq=dq, q_d=q_d, dq_d=dq_d, ddq_d=ddq_d, tau=tau), problems
+    record = RunRecord(
+        time=time,
+        q=q,
+        dq=dq,
+        q_d=q_d,
+        dq_d=dq_d,
+        ddq_d=ddq_d,
+        tau=tau,
+        tau_applied=applied if applied.shape == tau.shape else None,
+    )
+    return record, problems
 
 
 def run_name(path) -> str:
@@ -246,7 +256,7 @@ def run_name(path) -> str:
 
 #: The run-describing fields of a metrics row (experiments.RunSpec.describe), None when a bag does
 #: not say.
-DESCRIPTION_KEYS = ('controller', 'mode', 'k', 'c', 'scenario', 'uncertain')
+DESCRIPTION_KEYS = ('controller', 'mode', 'k', 'c', 'scenario', 'uncertain', 'torque_limit')
 
 
 def run_description(path) -> dict:
@@ -276,6 +286,8 @@ def analyze_bag(path):
         | run_description(path)
         | {'name': run_name(path), 'bag': str(path)}
     )
+    if row['torque_limit'] is not None:
+        record.torque_limit = tuple(row['torque_limit'])
     return record, row | metrics_of_recording(record, problems)
 
 

@@ -5,10 +5,11 @@ The integration is vectorised over the batch. An instance is the scenario with i
 scale (``true_mass_scale``: J13, m2, m3 = scale x nominal) and its own controller constants
 (robust: mode, k, c, ...; pid and computed_torque: kp, ki, kd). Every instance runs exactly the
 tick sequence of the offline engine (``engine.run_offline``): at t_k the controller's torque for
-(q_k, dq_k) and the desired at t_k, clamped to the plant's torque limits
-(``cyl_sim.safety.SafetyLimits``), is held over [t_k, t_k+1) with RK4
-(``cyl_sim.integrator.rk4_step``, ``substeps`` per period). The results equal running each
-instance alone through the offline engine (tests/test_batch.py: every state to 1e-9).
+(q_k, dq_k) and the desired at t_k (the state as the scenario's sensor measures it), clamped to the
+plant's torque limits (``cyl_sim.safety.SafetyLimits``) and passed through the scenario's actuator
+(delay, saturation; the same ``Sensor`` and ``Actuator`` objects on (3, B) arrays), is held over
+[t_k, t_k+1) with RK4 (``cyl_sim.integrator.rk4_step``, ``substeps`` per period). The results equal
+running each instance alone through the offline engine (tests/test_batch.py: every state to 1e-9).
 
 Arrays are joint-major: a batch state is (6, B) (q1..q3, dq1..dq3 rows), torques (3, B);
 per-instance constants are (B,) arrays broadcasting along the joint axis. The scalar modules' code
@@ -52,7 +53,7 @@ from .controllers import make_controller
 from .controllers.computed_torque import ComputedTorqueController
 from .controllers.pid import PidController
 from .controllers.robust import RobustController
-from .engine import RunRecord
+from .engine import actuator_limit, RunRecord
 from .metrics import METRIC_KEYS, SETTLING_THRESHOLD
 
 
@@ -198,13 +199,17 @@ class StreamingMetrics:
     """
     The metrics of ``compute_metrics`` for B instances, accumulated one tick at a time.
 
-    ``update(t, error, torque)`` with (3, B) arrays at every tick k = 0..N, t_k = k h; ``result()``
-    gives the (B,) or (3, B) arrays of every METRIC_KEYS entry (settling_time NaN where
-    ``compute_metrics`` gives None).
+    ``update(t, error, torque, applied)`` with (3, B) arrays at every tick k = 0..N, t_k = k h
+    (``applied``: the torque applied over the period that ended at t_k); ``result()`` gives the
+    (B,) or (3, B) arrays of every METRIC_KEYS entry (settling_time NaN where ``compute_metrics``
+    gives None, saturation_fraction None without a ``torque_limit``).
     """
 
-    def __init__(self, size: int):
+    def __init__(self, size: int, torque_limit=None):
         self.size = size
+        self.limit = None if torque_limit is None else np.asarray(torque_limit, float)[:, None]
+        self.sum_applied2, self.peak_applied = np.zeros((3, size)), np.zeros((3, size))
+        self.saturated_periods = np.zeros((3, size))
         self.ticks = 0
         zeros = np.zeros
         self.sum_norm2, self.iae, self.ise, self.itae = (
@@ -222,7 +227,13 @@ class StreamingMetrics:
         self.last_above = np.full(size, -1, dtype=np.int64)
         self.prev = None  # (t, norm, norm^2, t norm, torque) of the previous tick
 
-    def update(self, t: float, error, torque) -> None:
+    def update(self, t: float, error, torque, applied) -> None:
+        if self.ticks:  # row 0 of the applied torque precedes every period
+            self.sum_applied2 += applied * applied
+            magnitude = np.abs(applied)
+            np.maximum(self.peak_applied, magnitude, out=self.peak_applied)
+            if self.limit is not None:
+                self.saturated_periods += magnitude >= self.limit
         norm2 = np.add.reduce(error * error, axis=0)
         norm = np.sqrt(norm2)
         weighted = t * norm
@@ -269,6 +280,11 @@ class StreamingMetrics:
             'rms_torque': np.sqrt(self.sum_tau2 / count),
             'peak_torque': self.peak.copy(),
             'torque_total_variation': self.variation.copy(),
+            'rms_torque_applied': np.sqrt(self.sum_applied2 / (count - 1)),
+            'peak_torque_applied': self.peak_applied.copy(),
+            'saturation_fraction': None
+            if self.limit is None
+            else self.saturated_periods / (count - 1),
         }
 
 
@@ -282,6 +298,9 @@ def _metric_dicts(arrays: dict, size: int) -> list:
     for i in range(size):
         row = {}
         for key in METRIC_KEYS:
+            if arrays[key] is None:
+                row[key] = None
+                continue
             value = arrays[key][..., i]
             if value.ndim:
                 row[key] = value.tolist()
@@ -408,31 +427,36 @@ def _run_chunk(
     X[:3], X[3:] = scenario.q0[:, None], scenario.dq0[:, None]
     limit = np.asarray(limits.torque_limit, dtype=float)[:, None]
     saturated = np.zeros(size, dtype=np.int64)
-    metrics = StreamingMetrics(size)
+    metrics = StreamingMetrics(size, actuator_limit(scenario))
+    sensor, actuator = scenario.make_sensor(), scenario.make_actuator()
+    applied = np.zeros((3, size))  # the torque applied over the period that ended at t_k
     # while integrating: (N+1, 3, B) buffers, each tick's (3, B) signals stored contiguously
-    recorded = {name: np.empty((count, 3, size)) for name in RunRecord.SIGNALS} if record else None
+    names = RunRecord.SIGNALS + RunRecord.OPTIONAL_SIGNALS
+    recorded = {name: np.empty((count, 3, size)) for name in names} if record else None
     substeps = scenario.substeps
     h = seconds(scenario.period_ns) / substeps
     sample = scenario.trajectory.sample
     for k, t in enumerate(time_axis.tolist()):
         q, dq = X[:3], X[3:]
         q_d, dq_d, ddq_d = (v[:, None] for v in sample(t))
+        q_m, dq_m = sensor.measure(k, q, dq)
         if len(groups) == 1:
-            torque = groups[0][1].torque(t, q, dq, q_d, dq_d, ddq_d)
+            torque = groups[0][1].torque(t, q_m, dq_m, q_d, dq_d, ddq_d)
         else:
             torque = np.empty((3, size))
             for columns, controller in groups:
                 torque[:, columns] = controller.torque(
-                    t, q[:, columns], dq[:, columns], q_d, dq_d, ddq_d
+                    t, q_m[:, columns], dq_m[:, columns], q_d, dq_d, ddq_d
                 )
-        metrics.update(t, q_d - q, torque)
+        metrics.update(t, q_d - q, torque, applied)
         if record:
-            for name, value in zip(recorded, (q, dq, q_d, dq_d, ddq_d, torque)):
+            for name, value in zip(recorded, (q, dq, q_d, dq_d, ddq_d, torque, applied)):
                 recorded[name][k] = value
         if k < count - 1:
             clamped = np.clip(torque, -limit, limit)
             saturated += np.any(clamped != torque, axis=0)
-            X = _step(plant.joint_acceleration, X, clamped, t, h, substeps)
+            applied = actuator.apply(clamped)
+            X = _step(plant.joint_acceleration, X, applied, t, h, substeps)
         if progress is not None and k % 1000 == 0:
             progress(done + size * k, total)
     finite = np.all(np.isfinite(X), axis=0)
@@ -441,6 +465,7 @@ def _run_chunk(
         if not record
         else RunRecord(
             time=time_axis,
+            torque_limit=actuator_limit(scenario),
             **{name: values.transpose(2, 0, 1) for name, values in recorded.items()},
         )
     )
@@ -563,9 +588,13 @@ def run_batch(
                     progress(done, total)
             wall_time = time.perf_counter() - started
     metric_arrays, finite, saturated = {}, np.empty(size, bool), np.empty(size, np.int64)
-    signals = {name: np.empty((size, count, 3)) for name in RunRecord.SIGNALS} if record else None
+    names = RunRecord.SIGNALS + RunRecord.OPTIONAL_SIGNALS
+    signals = {name: np.empty((size, count, 3)) for name in names} if record else None
     for (members, _), (arrays, chunk_finite, chunk_saturated, chunk_record) in zip(jobs, outputs):
         for key, value in arrays.items():
+            if value is None:
+                metric_arrays[key] = None
+                continue
             metric_arrays.setdefault(key, np.empty(value.shape[:-1] + (size,)))[..., members] = (
                 value
             )
@@ -573,7 +602,11 @@ def run_batch(
         if record:
             for name, values in signals.items():
                 values[members] = getattr(chunk_record, name)
-    batch_record = RunRecord(time=time_axis, **signals) if record else None
+    batch_record = (
+        RunRecord(time=time_axis, torque_limit=actuator_limit(scenario), **signals)
+        if record
+        else None
+    )
     metrics = batch_record.metrics() if record else _metric_dicts(metric_arrays, size)
     return BatchResult(
         instances=instances,

@@ -12,13 +12,14 @@ at run time hands over to the new controller bumplessly (``cyl_control.switching
 value is refused with the reason.
 
 The node takes states and desired only of its run (``run_id``, their header.frame_id; a state of
-another run is refused from its header, before it is deserialised) and stamps its commands with
-it; what it refused is counted and reported on /diagnostics at WARN once a second of wall time.
-A state is answered with the desired for its stamp from /desired, or the latest earlier desired
-when it is at most ``desired_tolerance`` s older; otherwise the state waits for its desired and a
-diagnostic says so. A repeated state (the plant re-publishing) gets the same command again without
-recomputing. A state that is not finite or does not name joint1..3 gets no command, only a
-diagnostic; no exception escapes a callback.
+another run is refused from its header, before it is deserialised) and stamps its commands with it;
+what it refused is counted and reported on /diagnostics at WARN once a second of wall time. A state
+is answered with the desired for its stamp from /desired, or the latest earlier desired when it is
+at most ``desired_tolerance`` s older; otherwise the state waits for its desired and a diagnostic
+says so. The controller sees a state as the scenario's sensor measures it (``cyl_sim.sensing``:
+noise and quantisation, keyed by the state's tick). A repeated state (the plant re-publishing) gets
+the same command again without recomputing. A state that is not finite or does not name joint1..3
+gets no command, only a diagnostic; no exception escapes a callback.
 """
 
 from __future__ import annotations
@@ -74,6 +75,7 @@ class ControllerNode(Node):
         self.refused = Counter()  #: messages refused, by topic (another run's, or malformed)
         self.reported_refusals = 0
         self.desired = DesiredBuffer(round(1e9 * self.settings.desired_tolerance))
+        self.sensor = self.scenario.make_sensor()  #: what the controller measures of a state
         for name, cls in CONTROLLERS.items():
             declare_parameters(self, cls.schema, prefix=name)  # no default: derived, left unset
         try:
@@ -237,6 +239,8 @@ class ControllerNode(Node):
                 f'{seconds(stamp):g} s; waiting for /desired'
             )
         self.pending_state = None
+        if not self.sensor.ideal:
+            q, dq = self.sensor.measure(stamp // self.scenario.period_ns, q, dq)
         torque = self.switch.compute(seconds(stamp), q, dq, *desired)
         command = self.command_codec.encode(stamp, effort=torque)
         self.last_answer = (stamp, command)

@@ -15,7 +15,7 @@ from pathlib import Path
 from cyl_sim.scenario import load_scenario
 
 from .controllers import make_controller
-from .engine import run_offline
+from .engine import actuator_limit, run_offline
 
 
 @dataclass(frozen=True)
@@ -50,6 +50,7 @@ class RunSpec:
             'c': controller.values['c'] if robust else None,
             'scenario': scenario.name,
             'uncertain': scenario.uncertain,
+            'torque_limit': actuator_limit(scenario),
         }
 
 

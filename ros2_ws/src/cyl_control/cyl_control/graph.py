@@ -34,7 +34,7 @@ from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
 from .controller_node import ControllerNode
-from .engine import RunRecord
+from .engine import actuator_limit, RunRecord
 
 
 class Collector(Node):
@@ -52,9 +52,10 @@ class Collector(Node):
         self.desired_codec = DesiredWindowCodec(run_id, JOINT_NAMES)
         self.period_ns = scenario.period_ns
         count = scenario.num_ticks + 1
+        self.torque_limit = actuator_limit(scenario)
         self.arrays = {
             name: np.full((count, 3), np.nan)
-            for name in RunRecord.SIGNALS
+            for name in RunRecord.SIGNALS + RunRecord.OPTIONAL_SIGNALS
         }
         # a history of the whole run: a collector that lags (another process, a busy thread)
         # still gets every message
@@ -99,6 +100,7 @@ class Collector(Node):
     def store_state(self, stamp, q, dq, effort):
         if (tick := self._tick(stamp)) is not None:
             self.arrays['q'][tick], self.arrays['dq'][tick] = q, dq
+            self.arrays['tau_applied'][tick] = effort
 
     def store_command(self, stamp, q, dq, effort):
         if (tick := self._tick(stamp)) is not None:
@@ -124,7 +126,9 @@ class Collector(Node):
         if missing:
             raise RunFailed(f'graph run incomplete: missing samples of {", ".join(missing)}')
         return RunRecord(
-            time=np.arange(len(self.arrays['q'])) * self.period_ns / 1e9, **self.arrays
+            time=np.arange(len(self.arrays['q'])) * self.period_ns / 1e9,
+            torque_limit=self.torque_limit,
+            **self.arrays,
         )
 
 

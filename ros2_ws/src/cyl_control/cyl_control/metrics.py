@@ -1,7 +1,12 @@
 """
 Error-norm and torque metrics of one run, from samples at every control tick k = 0..N.
 
-Integrals (iae, ise, itae) use the trapezoidal rule over the tick times.
+Integrals (iae, ise, itae) use the trapezoidal rule over the tick times. The error norm ||e||
+mixes units as the paper's does: e1 in rad, e2 and e3 in m. ``rms_torque`` and ``peak_torque`` are
+of the commanded torque at every tick; ``rms_torque_applied``, ``peak_torque_applied`` and
+``saturation_fraction`` of the torque the plant applied over each of the N periods (None when the
+record has no applied torque; ``saturation_fraction`` also when there is no actuator limit): the
+fraction of periods in which joint i's applied torque was at its limit.
 """
 
 from __future__ import annotations
@@ -24,6 +29,9 @@ METRIC_KEYS = (
     'rms_torque',
     'peak_torque',
     'torque_total_variation',
+    'rms_torque_applied',
+    'peak_torque_applied',
+    'saturation_fraction',
 )
 
 
@@ -45,11 +53,32 @@ def settling_time(time: np.ndarray, error_norm: np.ndarray, threshold: float = S
     return float(time[above[-1] + 1])
 
 
-def compute_metrics(time, error, torque) -> dict:
+def applied_metrics(applied, torque_limit=None) -> dict:
+    """
+    Return rms_torque_applied, peak_torque_applied, saturation_fraction per joint.
+
+    ``applied`` (N+1, 3): the torque applied over the period ending at each tick (its row 0, before
+    any period, is left out); ``torque_limit``: the per-joint actuator limit, or None.
+    """
+    if applied is None:
+        return dict.fromkeys(('rms_torque_applied', 'peak_torque_applied', 'saturation_fraction'))
+    periods = np.asarray(applied, dtype=float)[1:]
+    magnitude = np.abs(periods)
+    return {
+        'rms_torque_applied': np.sqrt(np.mean(periods**2, axis=0)).tolist(),
+        'peak_torque_applied': np.max(magnitude, axis=0).tolist(),
+        'saturation_fraction': None
+        if torque_limit is None
+        else np.mean(magnitude >= np.asarray(torque_limit, dtype=float), axis=0).tolist(),
+    }
+
+
+def compute_metrics(time, error, torque, applied=None, torque_limit=None) -> dict:
     """
     Return the metrics of METRIC_KEYS for tick times, errors and torques.
 
-    The tick times are (N+1,) [s], the errors e = q_d - q (N+1, 3) and the torques (N+1, 3).
+    The tick times are (N+1,) [s], the errors e = q_d - q (N+1, 3), the commanded torques (N+1, 3)
+    and, optional, the applied torques (N+1, 3) and the actuator's limit (``applied_metrics``).
     """
     time, error, torque = (np.asarray(a, dtype=float) for a in (time, error, torque))
     if (
@@ -74,4 +103,4 @@ def compute_metrics(time, error, torque) -> dict:
         'rms_torque': np.sqrt(np.mean(torque**2, axis=0)).tolist(),
         'peak_torque': np.max(np.abs(torque), axis=0).tolist(),
         'torque_total_variation': float(np.sum(np.abs(np.diff(torque, axis=0)))),
-    }
+    } | applied_metrics(applied, torque_limit)

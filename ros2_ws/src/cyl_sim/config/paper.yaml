@@ -33,3 +33,13 @@
     design_uncertainty.external: [10.0, 10.0, 10.0]
     design_uncertainty.radial_max: 0.6
     design_uncertainty.speed_max: 1.0
+    sensor.noise.enabled: false
+    sensor.noise.seed: 0
+    sensor.noise.position_std: [0.0001, 0.0001, 0.0001]
+    sensor.noise.velocity_std: [0.001, 0.001, 0.001]
+    sensor.quantization.enabled: false
+    sensor.quantization.position: [0.0015339808, 1.0e-05, 1.0e-05]
+    sensor.quantization.velocity: [0.0, 0.0, 0.0]
+    actuator.saturation.enabled: false
+    actuator.saturation.limit: [100.0, 100.0, 100.0]
+    actuator.delay_periods: 0

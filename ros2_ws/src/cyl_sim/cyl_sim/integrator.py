@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 
+from .actuation import Actuator
 from .model import Manipulator, NUM_JOINTS
 
 
@@ -54,10 +55,20 @@ class Plant:
     """
     The manipulator advanced one control period at a time.
 
-    The torque is held constant over a period (zero-order hold).
+    The torque is held constant over a period (zero-order hold). ``actuator`` (a
+    ``cyl_sim.actuation.Actuator``, default ideal) turns each period's command into the torque
+    applied, ``applied_torque``.
     """
 
-    def __init__(self, manipulator: Manipulator, period_ns: int, q0, dq0, substeps: int = 1):
+    def __init__(
+        self,
+        manipulator: Manipulator,
+        period_ns: int,
+        q0,
+        dq0,
+        substeps: int = 1,
+        actuator: Actuator | None = None,
+    ):
         if int(period_ns) != period_ns or period_ns <= 0:
             raise ValueError(
                 f'control period must be a positive whole number of nanoseconds, got {period_ns!r}'
@@ -67,6 +78,7 @@ class Plant:
         self.manipulator = manipulator
         self.period_ns = int(period_ns)
         self.substeps = int(substeps)
+        self.actuator = Actuator() if actuator is None else actuator
         self._initial = (_check_vector(q0, 'q0'), _check_vector(dq0, 'dq0'))
         self.reset()
 
@@ -74,6 +86,9 @@ class Plant:
         """Back to the initial state at t = 0."""
         self.tick = 0
         self._state = [float(v) for v in np.concatenate(self._initial)]
+        self.actuator.reset()
+        #: the torque applied over the period that ended at the current state [N m, N, N]
+        self.applied_torque = np.zeros(NUM_JOINTS)
 
     @property
     def time_ns(self) -> int:
@@ -90,7 +105,11 @@ class Plant:
         return np.array(self._state[NUM_JOINTS:])
 
     def step(self, tau) -> None:
-        """Advance one control period under the constant torque ``tau`` [N m, N, N]."""
+        """
+        Advance one control period under the command ``tau`` [N m, N, N].
+
+        The actuator's torque for it is held constant over the period.
+        """
         try:
             tau1, tau2, tau3 = map(float, tau.tolist() if isinstance(tau, np.ndarray) else tau)
         except (TypeError, ValueError):
@@ -99,6 +118,8 @@ class Plant:
             math.isfinite(tau1) and math.isfinite(tau2) and math.isfinite(tau3)
         ):
             _check_vector(tau, 'tau')  # raises, naming the problem
+        applied = self.actuator.apply(np.array((tau1, tau2, tau3)))
+        tau1, tau2, tau3 = applied.tolist()
         acceleration = self.manipulator.joint_acceleration
 
         def derivative(t, x):
@@ -114,4 +135,5 @@ class Plant:
                 f'plant state became non-finite at t = {seconds(self.time_ns):.6f} s'
             )
         self._state = state
+        self.applied_torque = applied
         self.tick += 1

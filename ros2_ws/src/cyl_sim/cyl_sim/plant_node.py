@@ -2,7 +2,8 @@
 ``plant``: integrates the uncertain manipulator and publishes /clock and /joint_states.
 
 The manipulator is that of Eq. 1, 30-36. Each /joint_states message is the state at its stamp t_k
-(simulation time); its effort is the torque applied over the period that ended there. A
+(simulation time); its effort is the torque applied over the period that ended there (the
+actuator's output: the scenario's delay and saturation, ``cyl_sim.actuation``). A
 /joint_commands message answers the state with the same stamp.
 
 Parameter ``mode`` chooses the stepping policy (``cyl_sim.stepping``): ``lockstep`` advances one
@@ -140,7 +141,7 @@ class PlantNode(Node):
         self.clock_publisher.publish(self.clock_codec.encode(stamp))
         self.state_publisher.publish(
             self.state_codec.encode(
-                stamp, self.plant.q, self.plant.dq, self.stepper.applied_torque
+                stamp, self.plant.q, self.plant.dq, self.plant.applied_torque
             )
         )
 

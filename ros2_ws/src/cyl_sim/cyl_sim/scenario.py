@@ -20,8 +20,10 @@ import numpy as np
 import yaml
 
 from . import trajectories
+from .actuation import Actuator, actuator_of
 from .integrator import Plant
 from .model import Disturbances, Manipulator, ManipulatorParameters
+from .sensing import Sensor, sensor_of
 
 
 SCENARIO_DIR = Path(__file__).parent / 'scenarios'
@@ -186,8 +188,46 @@ class Scenario:
         return self.period_ns / 1e9
 
     def make_plant(self) -> Plant:
-        """Return the true plant at the initial state."""
-        return Plant(self.plant, self.period_ns, self.q0, self.dq0, self.substeps)
+        """Return the true plant at the initial state, with the scenario's actuator."""
+        return Plant(
+            self.plant, self.period_ns, self.q0, self.dq0, self.substeps, self.make_actuator()
+        )
+
+    def make_actuator(self) -> Actuator:
+        """Return the scenario's actuator model (``actuator`` keys; a new one, no command held)."""
+        return actuator_of(self.config['actuator'])
+
+    def make_sensor(self) -> Sensor:
+        """Return the scenario's sensor model (``sensor`` keys), noise drawn for ticks 0..N."""
+        return sensor_of(self.config['sensor'], self.num_ticks)
+
+    @property
+    def mass_ratio(self) -> float:
+        """
+        Return the largest eigenvalue of M0(q)^-1 M(q) over q: how much heavier the plant is.
+
+        M and M0 are diagonal (Eq. 31), their entries J13 + P q2^2, P, m3 (P = m2 + 4 m3); the
+        first's ratio lies between those of J13 and P, so the largest ratio of J13, P, m3 bounds
+        it (and equals ``true_mass_scale`` when J13, m2, m3 are scaled alike).
+        """
+        true, nominal = self.plant.params, self.nominal
+        return max(
+            true.J13 / nominal.J13, true.radial_mass / nominal.radial_mass, true.m3 / nominal.m3
+        )
+
+    @property
+    def outside_design_bound(self) -> bool:
+        """
+        Return True when the true masses leave the design bound of ``design_uncertainty``.
+
+        The bound is |true / nominal - 1| <= ``design_uncertainty.mass_scale`` for J13, m2, m3.
+        """
+        true, nominal = self.plant.params, self.nominal
+        bound = self.design_uncertainty.mass_scale
+        return any(
+            abs(getattr(true, name) / getattr(nominal, name) - 1.0) > bound + 1e-12
+            for name in ('J13', 'm2', 'm3')
+        )
 
     @property
     def uncertain(self) -> bool:

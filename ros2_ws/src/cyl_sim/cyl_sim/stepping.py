@@ -96,9 +96,8 @@ class PlantStepper:
         self.safe_action = safe_action
         self.lockstep_timeout = lockstep_timeout
         self.resend_period = resend_period
-        self.applied_torque = np.zeros(
-            3
-        )  #: torque applied over the period that ended at the current state
+        #: the command the plant stepped under last (its actuator's input; free running holds it)
+        self.held_torque = np.zeros(3)
         self.pending_torque = None  #: free running: the newest admitted command, not yet applied
         self.watchdog_active = False
         #: the state time [ns] at which the safe action was last taken up
@@ -180,7 +179,7 @@ class PlantStepper:
                 self.watchdog_active, self.watchdog_since_ns = True, self.plant.time_ns
                 self.hold_position = self.plant.q
             return self.safe_torque()
-        return self.applied_torque
+        return self.held_torque
 
     def safe_torque(self) -> np.ndarray:
         """Return the torque of ``safe_action`` for the current state."""
@@ -206,7 +205,7 @@ class PlantStepper:
         except RunFailed as error:
             self.fail(str(error))
         if self.plant.tick > before:  # stepped, even when the state it reached ends the run
-            self.applied_torque = torque
+            self.held_torque = torque
         return True
 
     def fail(self, failure: str) -> None:

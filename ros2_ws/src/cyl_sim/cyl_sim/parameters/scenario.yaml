@@ -192,3 +192,67 @@ scenario:
       read_only: true
       validation:
         gt_eq<>: [0.0]
+  sensor:
+    noise:
+      enabled:
+        type: bool
+        description: "Gaussian measurement noise on the q and dq the controller receives"
+        read_only: true
+      seed:
+        type: int
+        description: "seed of the noise (numpy default_rng): the same seed, the same noise"
+        read_only: true
+        validation:
+          gt_eq<>: [0]
+      position_std:
+        type: double_array
+        description: "noise standard deviation of q per joint [rad, m, m]"
+        read_only: true
+        validation:
+          fixed_size<>: [3]
+          gt_eq<>: [0.0]
+      velocity_std:
+        type: double_array
+        description: "noise standard deviation of dq per joint [rad/s, m/s, m/s]"
+        read_only: true
+        validation:
+          fixed_size<>: [3]
+          gt_eq<>: [0.0]
+    quantization:
+      enabled:
+        type: bool
+        description: "quantised measurement: q and dq rounded to their resolutions (after the noise)"
+        read_only: true
+      position:
+        type: double_array
+        description: "resolution of q per joint (an encoder step; 0: not quantised) [rad, m, m]"
+        read_only: true
+        validation:
+          fixed_size<>: [3]
+          gt_eq<>: [0.0]
+      velocity:
+        type: double_array
+        description: "resolution of dq per joint (0: not quantised) [rad/s, m/s, m/s]"
+        read_only: true
+        validation:
+          fixed_size<>: [3]
+          gt_eq<>: [0.0]
+  actuator:
+    saturation:
+      enabled:
+        type: bool
+        description: "torque saturation applied by the plant (the applied-torque metrics report it)"
+        read_only: true
+      limit:
+        type: double_array
+        description: "actuator limit |tau_i| <= limit_i per joint [N m, N, N]"
+        read_only: true
+        validation:
+          fixed_size<>: [3]
+          gt<>: [0.0]
+    delay_periods:
+      type: int
+      description: "command delay: the plant applies the command of that many control periods before"
+      read_only: true
+      validation:
+        bounds<>: [0, 1000]

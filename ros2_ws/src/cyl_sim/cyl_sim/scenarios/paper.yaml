@@ -30,3 +30,11 @@ design_uncertainty:       # the bounds of Eq. 7 the robust controller is designe
   external: [10.0, 10.0, 10.0]   # bound on |T_d| per joint
   radial_max: 0.6         # largest radial extension q2 in the workspace [m]
   speed_max: 1.0          # bound on every joint speed [rad/s or m/s]
+# Non-idealities, all off in the paper (cyl_sim.sensing, cyl_sim.actuation): what the controller measures and
+# what the joints receive. The plant, /joint_states and the metrics keep the true state.
+sensor:
+  noise: {enabled: false, seed: 0, position_std: [1.0e-4, 1.0e-4, 1.0e-4], velocity_std: [1.0e-3, 1.0e-3, 1.0e-3]}
+  quantization: {enabled: false, position: [1.5339808e-3, 1.0e-5, 1.0e-5], velocity: [0.0, 0.0, 0.0]}  # 12-bit q1
+actuator:
+  saturation: {enabled: false, limit: [100.0, 100.0, 100.0]}   # |tau_i| <= limit_i, applied by the plant
+  delay_periods: 0        # the plant applies the command of delay_periods control periods before
