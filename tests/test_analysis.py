@@ -20,6 +20,7 @@ from cyl_msgs_util import qos
 from cyl_msgs_util.bag_reader import TruncatedBagWarning
 from cyl_msgs_util.bag_writer import BagWriter, DEFAULT_CHUNK_SIZE, OfferedQos
 from cyl_msgs_util.conversions import desired_window_msg, joint_state_msg
+from cyl_sim.scenario import load_scenario
 import numpy as np
 import pytest
 
@@ -410,3 +411,15 @@ def test_report_without_comparison_runs_has_no_comparison(paper_rows, tmp_path):
     rows = [row for row in paper_rows if row['name'] in ('robust_sign', 'robust_linear')]
     text = write_report(tmp_path, {'name': 'paper'}, rows, []).read_text()
     assert '## Comparison' not in text and '- Figs. 1 and 3' in text and '- Figs. 9-10' not in text
+
+
+@pytest.mark.parametrize('scale, inside, needed', [(1.2, True, '1.2'), (1.5, False, '1.5')])
+def test_report_says_the_design_bound_and_the_gain_the_derivation_needs(
+    paper_rows, tmp_path, scale, inside, needed
+):
+    config = load_scenario({'true_mass_scale': scale}).config
+    text = write_report(tmp_path, config, paper_rows, []).read_text()
+    assert ('inside the design bound' in text) == inside
+    assert ('outside the design bound' in text) != inside
+    assert f"For this scenario's plant k ≥ {needed} " in text
+    assert 'robust_linear (k = 1)' in text and 'uncertain_k2' not in text.split('Runs of')[1][:200]

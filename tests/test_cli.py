@@ -48,7 +48,7 @@ def test_run_offline_writes_metrics(tmp_path, capsys):
     assert 'robust' in capsys.readouterr().out
 
 
-def test_paper_offline_runs_the_series(tmp_path, capsys):
+def test_paper_offline_runs_the_series_and_the_fair_comparison(tmp_path, capsys):
     assert main(['paper', '--offline', '--duration', '0.5', '--out', str(tmp_path)]) == 0
     runs = json.loads((tmp_path / 'metrics.json').read_text())['runs']
     names = [run['name'] for run in runs]
@@ -56,6 +56,17 @@ def test_paper_offline_runs_the_series(tmp_path, capsys):
     assert {'robust_sign', 'robust_linear', 'nominal_k0.5', 'uncertain_k2'} <= set(names)
     assert not next(r for r in runs if r['name'] == 'nominal_k1')['uncertain']
     assert capsys.readouterr().out.count('\n') >= len(runs) + 2
+    # the fair comparison: computed torque at matched gains and at the robust run's peak torque
+    data = json.loads((tmp_path / 'metrics.json').read_text())
+    robust = next(r for r in data['runs'] if r['name'] == 'robust')
+    matched, budget = data['fair_comparison']
+    assert (matched['name'], budget['name']) == ('computed_torque', 'computed_torque_budget')
+    assert matched['gain_factor'] == 1.0 and matched['kp'] == pytest.approx(15 * matched['kd'])
+    tightest = max(p / b for p, b in zip(budget['peak_torque'], robust['peak_torque']))
+    assert 1.0 - 1e-3 <= tightest <= 1.0 and budget['gain_factor'] > 1.0
+    report = (tmp_path / 'report.md').read_text()
+    assert '## Fair comparison (not in the paper)' in report
+    assert '(fair_error_norm.png)' in report and (tmp_path / 'fair_error_norm.png').is_file()
 
 
 @pytest.mark.parametrize(

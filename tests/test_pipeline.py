@@ -46,7 +46,10 @@ def test_paper_job_writes_bags_figures_metrics_and_report(tmp_path, ros_domain, 
     assert main(['paper', '--duration', '0.3', '--out', str(out)]) == 0
     data = json.loads((out / 'metrics.json').read_text())
     assert [run['name'] for run in data['runs']] == [spec.name for spec in PAPER_SERIES]
-    for run in data['runs']:
+    assert [run['name'] for run in data['fair_comparison']] == [
+        'computed_torque', 'computed_torque_budget'
+    ]
+    for run in data['runs'] + data['fair_comparison']:
         assert (out / run['bag'] / 'metadata.yaml').is_file() and not run['bag'].startswith('/')
         assert run['incomplete'] is None
     assert not (out / 'partial').exists()
@@ -130,7 +133,8 @@ def test_an_interrupted_paper_job_leaves_no_whole_bag_and_a_rerun_completes(
     capfd.readouterr()
     data = json.loads((out / 'metrics.json').read_text())
     assert [run['name'] for run in data['runs']] == names
-    assert sorted(path.name for path in (out / 'bags').iterdir()) == sorted(names)
+    fair = [run['name'] for run in data['fair_comparison']]
+    assert sorted(path.name for path in (out / 'bags').iterdir()) == sorted(names + fair)
     assert not (out / 'partial').exists()
     assert all(run['incomplete'] is None for run in data['runs'])
 

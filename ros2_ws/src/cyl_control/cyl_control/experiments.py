@@ -88,18 +88,25 @@ def run_spec_offline(spec: RunSpec, scenario_overrides: dict | None = None):
     return record, spec.describe(controller, scenario) | {'bag': None} | record.metrics()
 
 
-def write_metrics(out_dir: Path, scenario_config: dict, rows: list) -> Path:
-    """Write ``out_dir/metrics.json`` = {"scenario": ..., "runs": [...]}; returns its path."""
+def write_metrics(out_dir: Path, scenario_config: dict, rows: list, fair_rows=()) -> Path:
+    """
+    Write ``out_dir/metrics.json`` = {"scenario": ..., "runs": [...]}; returns its path.
+
+    ``fair_rows``, if any, go to the key "fair_comparison" (``cyl_control.fair``).
+    """
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / 'metrics.json'
-    path.write_text(json.dumps({'scenario': scenario_config, 'runs': rows}, indent=2) + '\n')
+    data = {'scenario': scenario_config, 'runs': rows}
+    if fair_rows:
+        data['fair_comparison'] = list(fair_rows)
+    path.write_text(json.dumps(data, indent=2) + '\n')
     return path
 
 
 def format_table(rows: list) -> str:
     """Return a plain-text table of the main metrics, one line per run."""
     header = (
-        f'{"run":<18}{"controller":<18}{"mode":<11}{"k":>5}{"c":>6}  '
+        f'{"run":<24}{"controller":<18}{"mode":<11}{"k":>5}{"c":>6}  '
         f'{"rms_error":>10}{"iae":>9}{"itae":>9}{"final":>9}{"settle_s":>9}{"torque_tv":>12}'
     )
     lines = [header, '-' * len(header)]
@@ -108,7 +115,7 @@ def format_table(rows: list) -> str:
         k = '-' if row['k'] is None else f'{row["k"]:g}'
         c = '-' if row['c'] is None else f'{row["c"]:g}'
         lines.append(
-            f'{row["name"]:<18}{row["controller"] or "-":<18}{row["mode"] or "-":<11}{k:>5}{c:>6} '
+            f'{row["name"]:<24}{row["controller"] or "-":<18}{row["mode"] or "-":<11}{k:>5}{c:>6} '
             ' '
             f'{row["rms_error"]:>10.5f}{row["iae"]:>9.4f}{row["itae"]:>9.4f}'
             f'{row["final_error_norm"]:>9.5f}{settle:>9}{row["torque_total_variation"]:>12.4g}'

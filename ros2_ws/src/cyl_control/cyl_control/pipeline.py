@@ -4,7 +4,7 @@ Recorded runs: ROS graph runs with the recorder, one bag per run, analysed back 
 ``paper(out_dir)`` is the main job: the paper's whole series (experiments.PAPER_SERIES) through the
 graph, ``out_dir/bags/<run>/`` per run, then ``metrics.json`` (``bag`` relative to ``out_dir``),
 the ten figures and ``report.md``, all computed from the bags (or, offline, from the engine's
-records).
+records); then the fair comparison (``cyl_control.fair``), recorded alike, in its own section.
 
 A bag is recorded in ``out_dir/partial/<run>/`` and moved to ``out_dir/bags/<run>/`` (replacing a
 previous job's) only once its run has ended and the recorder has closed it without error, so an
@@ -31,8 +31,9 @@ from rclpy.parameter import Parameter
 
 from .analysis import metrics_of_recording, read_record
 from .experiments import PAPER_SERIES, run_spec_offline, write_metrics
+from .fair import fair_specs, gains, ROBUST_RUN
 from .graph import Graph
-from .report import paper_figures, write_report
+from .report import fair_figure, fair_section, paper_figures, write_report
 
 
 DRAIN_TIMEOUT = 30.0  #: wall time for the recorder to take the run's last messages [s]
@@ -150,34 +151,54 @@ def _say(text: str) -> None:
     print(text, file=sys.stderr, flush=True)
 
 
+def _run(spec, out_dir: Path, scenario_overrides, offline: bool, label: str):
+    """Return (record, row) of ``spec``, recorded into its place or offline; say progress."""
+    _say(f'[{label}] {spec.name} ...')
+    started = time.monotonic()
+    if offline:
+        result = run_spec_offline(spec, scenario_overrides)
+    else:
+        result = record_into_place(spec, out_dir, scenario_overrides)
+    _say(f'[{label}] {spec.name} done in {time.monotonic() - started:.1f} s')
+    return result
+
+
 def paper(
     out_dir: Path,
     scenario_overrides: dict | None = None,
     specs=PAPER_SERIES,
     offline: bool = False,
+    fair: bool = True,
 ) -> list:
     """
     Run the main job (module docstring) and return the rows.
 
-    ``offline`` runs the ROS-free engine instead (no bags).
+    ``offline`` runs the ROS-free engine instead (no bags). ``fair`` adds the fair comparison
+    (``fair``: two computed-torque runs against the ``robust`` run, when it is among ``specs``):
+    their rows go to metrics.json's ``fair_comparison``, a section and a figure to the report.
     """
     out_dir = Path(out_dir)
     records, rows = {}, []
     started = time.monotonic()
     for index, spec in enumerate(specs, 1):
-        _say(f'[{index}/{len(specs)}] {spec.name} ...')
-        run_started = time.monotonic()
-        if offline:
-            records[spec.name], row = run_spec_offline(spec, scenario_overrides)
-        else:
-            records[spec.name], row = record_into_place(spec, out_dir, scenario_overrides)
-        rows.append(row)
-        _say(
-            f'[{index}/{len(specs)}] {spec.name} done in {time.monotonic() - run_started:.1f} s '
-            f'(total {time.monotonic() - started:.0f} s)'
+        records[spec.name], row = _run(
+            spec, out_dir, scenario_overrides, offline, f'{index}/{len(specs)}'
         )
-    scenario_config = specs[0].build(scenario_overrides)[0].config
-    write_metrics(out_dir, scenario_config, rows)
+        rows.append(row)
+    scenario = specs[0].build(scenario_overrides)[0]
     figures = paper_figures(records, out_dir)
-    write_report(out_dir, scenario_config, rows, figures)
-    return rows
+    by_name, fair_rows, sections = {row['name']: row for row in rows}, [], []
+    if fair and ROBUST_RUN in by_name:
+        fair_runs = fair_specs(by_name[ROBUST_RUN], scenario_overrides)
+        for index, spec in enumerate(fair_runs, 1):
+            records[spec.name], row = _run(
+                spec, out_dir, scenario_overrides, offline, f'fair {index}/{len(fair_runs)}'
+            )
+            fair_rows.append(row | gains(spec, scenario))
+        sections.append(fair_section(by_name[ROBUST_RUN], fair_rows))
+        compared = {name: records[name] for name in [ROBUST_RUN] + [s.name for s in fair_runs]}
+        figures.append(fair_figure(compared, out_dir))
+    _say(f'all runs done in {time.monotonic() - started:.0f} s')
+    write_metrics(out_dir, scenario.config, rows, fair_rows)
+    write_report(out_dir, scenario.config, rows, figures, sections)
+    return rows + fair_rows

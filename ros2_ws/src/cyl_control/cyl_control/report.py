@@ -16,6 +16,7 @@ import math
 import os
 from pathlib import Path
 
+from cyl_sim.scenario import load_scenario
 from matplotlib.figure import Figure
 import numpy as np
 
@@ -633,12 +634,121 @@ def _observations_section(by_name: dict) -> list[str]:
     ]
 
 
-def write_report(out_dir, scenario_config: dict, rows: list, figures) -> Path:
+FAIR_COLUMNS = (
+    ('rms_error', 'rms ‖e‖'),
+    ('iae', 'IAE [s]'),
+    ('final_error_norm', 'final ‖e‖'),
+    ('peak_torque', 'peak torque [N m, N, N]'),
+    ('rms_torque', 'rms torque [N m, N, N]'),
+    ('torque_total_variation', 'torque TV'),
+)
+
+
+def fair_section(robust_row: dict, rows: list) -> list[str]:
+    """
+    Return report.md's fair comparison: the robust run against the computed-torque ``rows``.
+
+    Each of ``rows`` has its metrics and ``kp``, ``kd``, ``gain_factor`` (``fair.gains``).
+    """
+    header = ['run', 'kp [1/s²]', 'kd [1/s]'] + [label for _, label in FAIR_COLUMNS]
+    body = [[robust_row['name'], 'c k ‖u_eq(t)‖', 'k ‖u_eq(t)‖']] + [
+        [row['name'], _number(row['kp']), _number(row['kd'])] for row in rows
+    ]
+    for line, row in zip(body, [robust_row] + rows):
+        line += [_number(row[key]) for key, _ in FAIR_COLUMNS]
+    lines = [
+        '## Fair comparison (not in the paper): robust vs computed torque',
+        '',
+        "The runs above are the paper's series. Here the robust run meets `computed_torque`: the "
+        "robust law's own feed-forward M0 ddq_d + C0 dq_d + G0 with a fixed PD on M0, so the "
+        "difference is the robust term alone. `computed_torque`: the robust law's mean "
+        'effective PD (kd = k × mean ‖u_eq‖ of Eq. 29 along the desired trajectory, kp = c kd; '
+        'c = 15, k = 1). `computed_torque_budget`: both gains scaled by one factor, the largest '
+        "found for which its peak torque stays within the robust run's on every joint. "
+        "‖e‖ mixes rad (q1) and m (q2, q3) as the paper's error norms.",
+        '',
+    ] + _table(header, body) + ['']
+    what = {
+        'computed_torque': 'at matched gains',
+        'computed_torque_budget': 'at matched peak torque',
+    }
+    for row in rows:
+        ratio = row['rms_error'] / robust_row['rms_error']
+        lines.append(
+            f'- {what.get(row["name"], row["name"])} (gain factor {row["gain_factor"]:.4g}): '
+            f"computed torque's rms ‖e‖ is {ratio:.3g} × the robust law's "
+            f'({"larger" if ratio > 1 else "smaller"}); its peak torque '
+            f'{_number(row["peak_torque"])} against {_number(robust_row["peak_torque"])}.'
+        )
+    return lines
+
+
+def required_gain(scenario) -> float:
+    """
+    Return the k the stability argument of Eq. 26 needs for ``scenario``'s plant.
+
+    With M0 in place of M in Eq. 8 the surface obeys dS/dt = -M^-1 M0 u + (terms Eq. 29 bounds),
+    so k ||u_eq|| lambda_min(M^-1 M0) >= ||u_eq|| asks k >= lambda_max(M0^-1 M), the plant's
+    ``mass_ratio``, and k >= 1 for a plant no heavier than the model.
+    """
+    return max(1.0, scenario.mass_ratio)
+
+
+def design_section(config: dict, rows: list) -> list[str]:
+    """
+    Return report.md's design-bound and gain-condition section for the scenario ``config``.
+
+    It says whether the true masses are inside ``design_uncertainty.mass_scale`` and which k the
+    derivation requires, and names the robust rows (of this scenario) whose k is below it.
+    """
+    scenario = load_scenario(config)
+    bound, scale = config['design_uncertainty']['mass_scale'], config['true_mass_scale']
+    inside = (
+        'outside the design bound: the derived constants of Eq. 29 do not cover this plant'
+        if scenario.outside_design_bound
+        else 'inside the design bound'
+    )
+    needed = required_gain(scenario)
+    below = [
+        f'{row["name"]} (k = {row["k"]:g})'
+        for row in rows
+        if row.get('controller') == 'robust'
+        and row.get('scenario') == scenario.name
+        and row['k'] < needed
+    ]
+    return [
+        '## Design bound and gain condition',
+        '',
+        f'- True masses {scale:g} × nominal (J13, m2, m3), design bound |true / nominal − 1| ≤ '
+        f'{bound:g}: {inside}.',
+        '- Eq. 8 uses M0 for the unknown M, so dS/dt = −M⁻¹M0 u + (terms bounded by ‖u_eq‖): '
+        "the argument of Eq. 26 needs k ≥ λ_max(M0⁻¹M), not k ≥ 1. For this scenario's plant "
+        f'k ≥ {needed:.4g} (1 + s = {1 + bound:g} over the design bound). '
+        + (
+            f'Runs of this scenario below it: {", ".join(below)}.'
+            if below
+            else 'Every robust run of this scenario meets it.'
+        ),
+        '- Axis convention: G = [0, 0, −m3 g] (Eq. 33) makes q3 accelerate at +g under zero '
+        'torque, so positive q3 points down (along gravity).',
+    ]
+
+
+def fair_figure(records: dict, out_dir) -> Path:
+    """Write ``out_dir/fair_error_norm.png``: ||e(t)|| of the robust and computed-torque runs."""
+    figure = error_norm_figure(records, 'Fair comparison: robust vs computed torque (same model)')
+    return _save(figure, Path(out_dir) / 'fair_error_norm.png')
+
+
+def write_report(
+    out_dir, scenario_config: dict, rows: list, figures, extra_sections=()
+) -> Path:
     """
     Write ``out_dir/report.md``, all computed from ``rows``.
 
     It has the scenario, metrics of every row, the figures (relative links), the comparison of the
-    robust controller with the baselines and the paper's observations checked.
+    robust controller with the baselines and the paper's observations checked, then each of
+    ``extra_sections`` (lists of lines) before the figures.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -646,9 +756,11 @@ def write_report(out_dir, scenario_config: dict, rows: list, figures) -> Path:
     sections = [
         ['# Cylindrical manipulator: robust control runs'],
         _scenario_section(scenario_config),
+        design_section(scenario_config, rows) if 'design_uncertainty' in scenario_config else [],
         _metrics_section(rows),
         _comparison_section(by_name),
         _observations_section(by_name),
+        *extra_sections,
         _figures_section(out_dir, figures),
     ]
     path = out_dir / 'report.md'

@@ -2,7 +2,9 @@
 Dynamics of the cylindrical manipulator with friction and disturbances (Eq. 1, 30-36).
 
 Joints: q1 base rotation [rad], q2 radial extension [m], q3 vertical stroke [m]. Torques/forces in
-N m or N.
+N m or N. The q3 axis points down: with G = [0, 0, -m3 g] (Eq. 33) and zero torque, Eq. 1 gives
+ddq3 = +g, so gravity pulls q3 positive (the paper's Eq. 33 either measures q3 downward or has
+its sign flipped; the model keeps Eq. 33 as printed), and holding the link takes tau3 = -m3 g.
 
 Every dynamics term is a named function returning numpy arrays (for analysis, controllers and
 tests). ``joint_acceleration`` is the plant's hot path: it evaluates Eq. 1 component-wise, so it

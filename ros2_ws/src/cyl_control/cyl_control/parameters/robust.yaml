@@ -17,7 +17,10 @@ robust:
   k:
     type: double
     default_value: 1.0
-    description: "robust gain k (Eq. 27); k >= 1 for the stability argument of Eq. 26"
+    description: >-
+      robust gain k (Eq. 27). Eq. 8 uses M0 for the unknown M, so dS/dt = -M^-1 M0 u + ..., and the
+      argument of Eq. 26 needs k >= max eig(M0^-1 M) (the plant's mass ratio; 1 + s over the design bound
+      s), not k >= 1: k >= 1.2 for the paper's 20% heavier plant
     validation:
       gt_eq<>: [0.0]
   boundary_layer:
