@@ -67,6 +67,9 @@ def test_paper_offline_runs_the_series_and_the_fair_comparison(tmp_path, capsys)
     report = (tmp_path / 'report.md').read_text()
     assert '## Fair comparison (not in the paper)' in report
     assert '(fair_error_norm.png)' in report and (tmp_path / 'fair_error_norm.png').is_file()
+    assert {'robust', 'robust_sign', 'computed_torque'} <= set(data['stability'])
+    assert 'pid' not in data['stability'] and '## Stability (Eq. 26), measured' in report
+    assert (tmp_path / 'stability_lyapunov.png').is_file()
 
 
 @pytest.mark.parametrize(

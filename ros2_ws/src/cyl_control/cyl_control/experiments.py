@@ -88,17 +88,22 @@ def run_spec_offline(spec: RunSpec, scenario_overrides: dict | None = None):
     return record, spec.describe(controller, scenario) | {'bag': None} | record.metrics()
 
 
-def write_metrics(out_dir: Path, scenario_config: dict, rows: list, fair_rows=()) -> Path:
+def write_metrics(
+    out_dir: Path, scenario_config: dict, rows: list, fair_rows=(), stability=None
+) -> Path:
     """
     Write ``out_dir/metrics.json`` = {"scenario": ..., "runs": [...]}; returns its path.
 
-    ``fair_rows``, if any, go to the key "fair_comparison" (``cyl_control.fair``).
+    ``fair_rows``, if any, go to the key "fair_comparison" (``cyl_control.fair``), ``stability``
+    ({run: ``stability.stability_metrics``}), if any, to "stability".
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     path = out_dir / 'metrics.json'
     data = {'scenario': scenario_config, 'runs': rows}
     if fair_rows:
         data['fair_comparison'] = list(fair_rows)
+    if stability:
+        data['stability'] = stability
     path.write_text(json.dumps(data, indent=2) + '\n')
     return path
 

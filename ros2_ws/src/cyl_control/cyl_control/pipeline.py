@@ -33,7 +33,15 @@ from .analysis import metrics_of_recording, read_record
 from .experiments import PAPER_SERIES, run_spec_offline, write_metrics
 from .fair import fair_specs, gains, ROBUST_RUN
 from .graph import Graph
-from .report import fair_figure, fair_section, paper_figures, write_report
+from .report import (
+    fair_figure,
+    fair_section,
+    paper_figures,
+    stability_figure,
+    stability_section,
+    write_report,
+)
+from .stability import series_stability
 
 
 DRAIN_TIMEOUT = 30.0  #: wall time for the recorder to take the run's last messages [s]
@@ -176,6 +184,8 @@ def paper(
     ``offline`` runs the ROS-free engine instead (no bags). ``fair`` adds the fair comparison
     (``fair``: two computed-torque runs against the ``robust`` run, when it is among ``specs``):
     their rows go to metrics.json's ``fair_comparison``, a section and a figure to the report.
+    The measured stability of every run with a sliding surface (``stability``) goes to
+    metrics.json's ``stability``, a section and ``stability_lyapunov.png``.
     """
     out_dir = Path(out_dir)
     records, rows = {}, []
@@ -187,7 +197,7 @@ def paper(
         rows.append(row)
     scenario = specs[0].build(scenario_overrides)[0]
     figures = paper_figures(records, out_dir)
-    by_name, fair_rows, sections = {row['name']: row for row in rows}, [], []
+    by_name, fair_rows, fair_runs, sections = {row['name']: row for row in rows}, [], [], []
     if fair and ROBUST_RUN in by_name:
         fair_runs = fair_specs(by_name[ROBUST_RUN], scenario_overrides)
         for index, spec in enumerate(fair_runs, 1):
@@ -199,6 +209,11 @@ def paper(
         compared = {name: records[name] for name in [ROBUST_RUN] + [s.name for s in fair_runs]}
         figures.append(fair_figure(compared, out_dir))
     _say(f'all runs done in {time.monotonic() - started:.0f} s')
-    write_metrics(out_dir, scenario.config, rows, fair_rows)
+    every = list(specs) + (fair_runs if fair_rows else [])
+    stability, signals = series_stability(every, records, scenario_overrides)
+    if stability:
+        sections.append(stability_section(stability, rows + fair_rows))
+        figures.append(stability_figure(signals, out_dir))
+    write_metrics(out_dir, scenario.config, rows, fair_rows, stability)
     write_report(out_dir, scenario.config, rows, figures, sections)
     return rows + fair_rows

@@ -22,6 +22,7 @@ import numpy as np
 
 from .experiments import PAPER_SERIES
 from .metrics import SETTLING_THRESHOLD
+from .stability import REACHING_THRESHOLD, ULTIMATE_WINDOW
 
 
 MAX_PLOT_POINTS = 2000  #: points per plotted line of a decimated series
@@ -732,6 +733,86 @@ def design_section(config: dict, rows: list) -> list[str]:
         '- Axis convention: G = [0, 0, −m3 g] (Eq. 33) makes q3 accelerate at +g under zero '
         'torque, so positive q3 points down (along gravity).',
     ]
+
+
+STABILITY_FIGURE_RUNS = ('robust_sign', 'robust_linear', 'robust', 'computed_torque')
+
+
+def stability_figure(signals: dict, out_dir) -> Path:
+    """
+    Write ``out_dir/stability_lyapunov.png``: V(t), dV/dt and ||S(t)|| of the runs.
+
+    ``signals`` maps run names to ``stability.stability_signals``; those of STABILITY_FIGURE_RUNS
+    present are drawn.
+    """
+    figure, axes = _figure(3, 1, 'Lyapunov function V = SᵀM0S/2 along the runs (Eq. 26)')
+    drawn = [name for name in STABILITY_FIGURE_RUNS if name in signals]
+    for name in drawn:
+        values = signals[name]
+        label = run_label(name)
+        axes[0, 0].plot(*decimate(values['time'], values['V']), linewidth=1.0, label=label)
+        axes[1, 0].plot(*decimate(values['time'][:-1], values['dV']), linewidth=0.8, label=label)
+        axes[2, 0].plot(
+            *decimate(values['time'], values['surface_norm']), linewidth=1.0, label=label
+        )
+    threshold = axes[2, 0].axhline(
+        REACHING_THRESHOLD,
+        color='0.4',
+        linestyle=':',
+        linewidth=1.0,
+        label=f'reaching threshold {REACHING_THRESHOLD:g}',
+    )
+    for axis, ylabel, scale in (
+        (axes[0, 0], 'V [J]', 'log'),
+        (axes[1, 0], 'dV/dt [W]', 'symlog'),
+        (axes[2, 0], r'$\|S\|$ [rad/s, m/s]', 'log'),
+    ):
+        axis.set_yscale(scale)
+        axis.set_ylabel(ylabel)
+        axis.grid(alpha=0.3, which='both')
+    axes[0, 0].legend(fontsize='small', ncol=2, loc='upper right')
+    axes[2, 0].legend(handles=[threshold], fontsize='small', loc='upper right')
+    axes[2, 0].set_xlabel(TIME_LABEL)
+    return _save(figure, Path(out_dir) / 'stability_lyapunov.png')
+
+
+STABILITY_COLUMNS = (
+    ('c', 'c [1/s]'),
+    ('lyapunov_initial', 'V(0)'),
+    ('lyapunov_final', 'V(end)'),
+    ('lyapunov_rising_fraction', 'periods with dV/dt > 0'),
+    ('reaching_time', 'reaching [s]'),
+    ('surface_bound', 'ultimate ‖S‖'),
+    ('error_bound', 'ultimate ‖e‖'),
+)
+
+
+def stability_section(stability: dict, rows: list) -> list[str]:
+    """
+    Return report.md's measured stability: ``stability`` maps runs to ``stability_metrics``.
+
+    ``rows`` give each robust run's k, set beside the k the gain condition asks of its scenario.
+    """
+    k_of = {row['name']: row.get('k') for row in rows}
+    header = ['run', 'k'] + [label for _, label in STABILITY_COLUMNS]
+    body = [
+        [name, _number(k_of.get(name)) if k_of.get(name) is not None else '-']
+        + [_number(values[key]) for key, _ in STABILITY_COLUMNS]
+        for name, values in stability.items()
+    ]
+    return [
+        '## Stability (Eq. 26), measured',
+        '',
+        'V = SᵀM0(q)S/2 with M0 the nominal inertia (the model the controller knows; the '
+        "paper's V uses the true M, here 1.2 × M0 in `paper`), S = de + c e (computed torque: "
+        "c = kp / kd), dV/dt from the true plant's acceleration under the applied torque (right "
+        'derivative at each tick). Reaching: the first time after which ‖S‖ < '
+        f'{REACHING_THRESHOLD:g} to the end ("never" when it does not); ultimate bounds: the '
+        'largest ‖S‖ [rad/s, m/s mixed] and ‖e‖ [rad, m mixed] over the last '
+        f'{ULTIMATE_WINDOW:.0%} of the run. u_rs (linear mode) is bounded, not asymptotic: under '
+        'uncertainty S settles to a band, not to zero, and V rises in part of the periods.',
+        '',
+    ] + _table(header, body)
 
 
 def fair_figure(records: dict, out_dir) -> Path:
