@@ -11,6 +11,7 @@ from cyl_control.controllers.adaptive_optimal import linearised_error_dynamics, 
 from cyl_control.controllers.robust import robust_bounds, sliding_surface
 from cyl_control.engine import run_offline
 from cyl_control.fractional import GrunwaldLetnikov
+from cyl_sim.scenario import load_scenario
 import numpy as np
 import pytest
 from scipy.special import gamma
@@ -165,10 +166,31 @@ def test_riccati_residual_is_zero(paper):
 def test_parameter_estimates_move_toward_the_true_values(excited):
     true = excited.plant.params.linear_parameters()
     initial_gap = np.linalg.norm(excited.nominal.linear_parameters() - true)
-    for gain, shrink in [(2.0, 0.5), (10.0, 0.05)]:
-        controller = make_controller('adaptive_optimal', excited, adaptation_gain=gain)
+    for gain, shrink in [(2.0, 0.5), (10.0, 0.05)]:  # the pure gradient law: no leakage
+        controller = make_controller('adaptive_optimal', excited, adaptation_gain=gain, sigma=0.0)
         run_offline(excited, controller)
         assert np.linalg.norm(controller.theta - true) < shrink * initial_gap, gain
+
+
+def test_sigma_modification_leaks_the_estimates_toward_the_nominal(paper):
+    controller = make_controller('adaptive_optimal', paper, sigma=3.0, adaptation_gain=2.0)
+    prior = paper.nominal.linear_parameters()
+    controller.theta = 1.5 * prior
+    q_d, dq_d, ddq_d = paper.trajectory.sample(0.0)
+    controller.compute(0.0, q_d, dq_d, q_d, dq_d, ddq_d)  # on the reference: s = 0, Y' s = 0
+    expected = 1.5 * prior - paper.period * 2.0 * 3.0 * (0.5 * prior)
+    np.testing.assert_allclose(controller.theta, expected, rtol=1e-12)
+
+
+def test_sigma_modification_keeps_the_estimates_off_the_projection_floor():
+    scenario = load_scenario({'duration': 2.0})
+    estimates = {}
+    for sigma in (0.0, 1.0):
+        controller = make_controller('adaptive_optimal', scenario, sigma=sigma)
+        run_offline(scenario, controller)
+        estimates[sigma] = controller.theta / scenario.nominal.linear_parameters()
+    assert estimates[0.0][0] < 0.7  # J13: drifting toward the floor of 0.2 x nominal
+    assert estimates[1.0][0] > 0.8 and abs(estimates[1.0][1] - 1.0) < 0.05  # near theta0
 
 
 def test_paper_ranking(paper):

@@ -26,6 +26,7 @@
     adaptive_optimal.adaptation_gain: 2.0
     adaptive_optimal.theta_min_ratio: 0.2
     adaptive_optimal.theta_max_ratio: 5.0
+    adaptive_optimal.sigma: 1.0
     computed_torque.ki: 0.0
     computed_torque.c: 15.0
     computed_torque.k: 1.0

@@ -15,12 +15,23 @@ The law, with x = [q - q_d; dq - dq_d] and hats for the current estimates:
    - dq_r = (dq - dq_d) + L (q - q_d).
 3. tau = Y(q, dq, dq_r, ddq_r) theta_hat - K x, ddq_r = ddq_d - L (dq - dq_d):
    certainty-equivalence feed-forward of the estimated model plus the optimal feedback.
-4. theta_hat <- theta_hat - h Gamma Y' s (gradient adaptation, explicit Euler at the control period
-   h), then projected onto [theta_min_ratio, theta_max_ratio] x nominal.
+4. theta_hat <- theta_hat - h Gamma (Y' s + sigma (theta_hat - theta0)) (gradient adaptation with
+   sigma-modification toward the nominal theta0, explicit Euler at the control period h), then
+   projected onto [theta_min_ratio, theta_max_ratio] x nominal.
 
 With the exact dynamics and K_d positive definite, V = 1/2 s'Ms + 1/2 theta~' Gamma^-1 theta~ has
 dV/dt = -s' K_d s (Slotine-Li), so s -> 0 and the estimates stop drifting; with persistent
 excitation and no unmodelled friction or disturbance they converge to the true parameters.
+
+Friction and T_d are unmodelled, and the pure gradient law (sigma = 0) integrates them into the
+estimates without bound: in the paper's scenario J13 drifts from 1 to about 0.25 against a true
+1.2, held only by the projection. The sigma-modification (Ioannou and Kokotovic, 1983; Ioannou and
+Sun, Robust Adaptive Control, ch. 8.4) adds the leakage -Gamma sigma (theta_hat - theta0), which
+makes the estimation error ultimately bounded whatever the disturbance, at the price of a bias
+toward theta0 (the estimates no longer converge exactly under persistent excitation). It is on by
+default (sigma = 1 /s): J13 then stays at 0.99 in the paper's scenario, the tracking changes by
+1% (rms ||e|| 0.0427 against 0.0423). m3 still moves (to about 0.38) even so: a constant T_d3 is
+indistinguishable from a change of the m3 g gravity term the regressor carries.
 """
 
 from __future__ import annotations
@@ -76,6 +87,7 @@ class AdaptiveOptimalController(Controller):
         self.resolve_every = max(1, round(params.riccati_period / self.period))
         theta0 = self.nominal.linear_parameters()
         self.theta_bounds = (params.theta_min_ratio * theta0, params.theta_max_ratio * theta0)
+        self.prior = theta0
         self.reset()
 
     def reset(self) -> None:
@@ -100,6 +112,7 @@ class AdaptiveOptimalController(Controller):
         Y = regressor(model, q, dq, dq_r, ddq_r)
         tau = Y @ self.theta - self.gain @ np.concatenate([position_error, velocity_error])
         s = dq - dq_r
-        step = self.period * self.params.adaptation_gain * (Y.T @ s)
+        leakage = self.params.sigma * (self.theta - self.prior)
+        step = self.period * self.params.adaptation_gain * (Y.T @ s + leakage)
         self.theta = np.clip(self.theta - step, *self.theta_bounds)
         return tau

@@ -43,3 +43,12 @@ adaptive_optimal:
     description: "upper projection bound on the estimates, x nominal"
     validation:
       gt_eq<>: [1.0]
+  sigma:
+    type: double
+    default_value: 1.0
+    description: >-
+      sigma-modification: leakage of the estimates toward the nominal theta0, d(theta)/dt = -Gamma (Y's +
+      sigma (theta - theta0)) [1/s]; 0 is the pure gradient law, whose estimates drift under friction and
+      T_d (J13 to the projection floor in the paper's scenario)
+    validation:
+      gt_eq<>: [0.0]
