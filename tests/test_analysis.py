@@ -366,7 +366,8 @@ def test_report_has_scenario_metrics_and_linked_figures(paper_runs, paper_rows, 
     text = write_report(tmp_path, scenario, paper_rows, figures).read_text()
     assert '| run length [s] | 1 |' in text and '| scenario | paper |' in text
     for row in paper_rows:
-        assert f'| {row["name"]} | {row["rms_error"]:.4g} |' in text
+        name = re.escape(row['name'])  # alone, or one of the names of a run listed once
+        assert re.search(rf'\| [^|]*\b{name}\b[^|]* \| {row["rms_error"]:.4g} \|', text)
     links = re.findall(r'!\[[^]]*\]\(([^)]+)\)', text)
     assert len(links) == 10 and all(
         link.startswith('figures/') and (tmp_path / link).is_file() for link in links
@@ -423,3 +424,14 @@ def test_report_says_the_design_bound_and_the_gain_the_derivation_needs(
     assert ('outside the design bound' in text) != inside
     assert f"For this scenario's plant k ≥ {needed} " in text
     assert 'robust_linear (k = 1)' in text and 'uncertain_k2' not in text.split('Runs of')[1][:200]
+
+
+def test_report_lists_a_run_once_and_counts_only_metrics_some_run_reaches(paper_rows, tmp_path):
+    rows = _rows_with(
+        paper_rows, **{name: {'settling_time': None} for name in ('robust', 'pid', 'fopid')},
+        adaptive_optimal={'settling_time': None},
+    )
+    text = write_report(tmp_path, {'name': 'paper'}, rows, []).read_text()
+    metrics = text.split('## Metrics')[1].split('## ')[0]
+    assert '| robust_linear = uncertain_k1 |' in metrics and '| uncertain_k1 |' not in metrics
+    assert 'on 5 of 5 metrics' in text and 'settling_time: reached by none' in text

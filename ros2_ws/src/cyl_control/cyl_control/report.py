@@ -12,6 +12,7 @@ the sign mode's chattering is visible.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import json
 import math
 import os
 from pathlib import Path
@@ -341,11 +342,11 @@ SCENARIO_PARAMETERS = (
     ('design_uncertainty.mass_scale', 'designed mass uncertainty bound'),
 )
 METRIC_COLUMNS = (
-    ('rms_error', 'rms ‖e‖'),
-    ('iae', 'IAE [s]'),
-    ('ise', 'ISE [s]'),
-    ('itae', 'ITAE [s²]'),
-    ('final_error_norm', 'final ‖e‖'),
+    ('rms_error', 'rms ‖e‖ [u]'),
+    ('iae', 'IAE [u s]'),
+    ('ise', 'ISE [u² s]'),
+    ('itae', 'ITAE [u s²]'),
+    ('final_error_norm', 'final ‖e‖ [u]'),
     ('settling_time', 'settling [s]'),
     ('peak_torque', 'peak torque [N m, N, N]'),
     ('torque_total_variation', 'torque TV'),
@@ -406,11 +407,32 @@ def _scenario_section(config: dict) -> list[str]:
     return ['## Scenario', ''] + _table(('parameter', 'value'), rows)
 
 
+def distinct_runs(rows: list) -> list[tuple[str, dict]]:
+    """
+    Return (names, row) once per distinct run of ``rows``, in order.
+
+    Rows of the same controller, constants and scenario with equal metrics are one run listed
+    under several names (the paper's robust_linear is its uncertain_k1): ``names`` joins them.
+    """
+    groups: dict = {}
+    for row in rows:
+        key = json.dumps(
+            {k: v for k, v in row.items() if k not in ('name', 'bag')}, sort_keys=True
+        )
+        groups.setdefault(key, []).append(row)
+    return [(' = '.join(r['name'] for r in group), group[0]) for group in groups.values()]
+
+
 def _metrics_section(rows: list) -> list[str]:
     header = ['run'] + [label for _, label in METRIC_COLUMNS]
-    body = [[row['name']] + [_number(row[key]) for key, _ in METRIC_COLUMNS] for row in rows]
+    body = [
+        [names] + [_number(row[key]) for key, _ in METRIC_COLUMNS]
+        for names, row in distinct_runs(rows)
+    ]
     note = (
-        "‖e‖ mixes rad (q1) and m (q2, q3) as the paper's error norms; settling: the time after "
+        "u: ‖e‖'s unit, which mixes rad (q1) and m (q2, q3) as the paper's error norms do "
+        "(torques are per joint, [N m, N, N]); a run that appears in two of the paper's series is "
+        'listed once, under both names; settling: the time after '
         f'which ‖e‖ < {SETTLING_THRESHOLD:g} to the end ("never" when it does not); torque TV: '
         'Σ|τ_k+1 − τ_k| over joints and ticks, large under chattering.'
     )
@@ -487,11 +509,13 @@ def _comparison_section(by_name: dict) -> list[str]:
         body.append(row)
         if best is not None:
             wins.setdefault(best, []).append(metric)
+    won = [metric for metrics in wins.values() for metric in metrics]
+    reached = len(won)  # a metric no run reaches (no run settles, say) is not counted
+    unreached = [metric for metric in TRACKING_METRICS if metric not in won]
     summary = '; '.join(
-        f'{name} tracked best on {len(metrics)} of {len(TRACKING_METRICS)} metrics '
-        f'({", ".join(metrics)})'
+        f'{name} tracked best on {len(metrics)} of {reached} metrics ({", ".join(metrics)})'
         for name, metrics in wins.items()
-    )
+    ) + (f' ({", ".join(unreached)}: reached by none)' if unreached and wins else '')
     return [
         '## Comparison (Figs. 9-10)',
         '',
@@ -636,9 +660,9 @@ def _observations_section(by_name: dict) -> list[str]:
 
 
 FAIR_COLUMNS = (
-    ('rms_error', 'rms ‖e‖'),
-    ('iae', 'IAE [s]'),
-    ('final_error_norm', 'final ‖e‖'),
+    ('rms_error', 'rms ‖e‖ [u]'),
+    ('iae', 'IAE [u s]'),
+    ('final_error_norm', 'final ‖e‖ [u]'),
     ('peak_torque', 'peak torque [N m, N, N]'),
     ('rms_torque', 'rms torque [N m, N, N]'),
     ('torque_total_variation', 'torque TV'),
@@ -666,7 +690,7 @@ def fair_section(robust_row: dict, rows: list) -> list[str]:
         'effective PD (kd = k × mean ‖u_eq‖ of Eq. 29 along the desired trajectory, kp = c kd; '
         'c = 15, k = 1). `computed_torque_budget`: both gains scaled by one factor, the largest '
         "found for which its peak torque stays within the robust run's on every joint. "
-        "‖e‖ mixes rad (q1) and m (q2, q3) as the paper's error norms.",
+        "u: ‖e‖'s unit, mixing rad (q1) and m (q2, q3) as the paper's error norms.",
         '',
     ] + _table(header, body) + ['']
     what = {
@@ -795,10 +819,13 @@ def stability_section(stability: dict, rows: list) -> list[str]:
     """
     k_of = {row['name']: row.get('k') for row in rows}
     header = ['run', 'k'] + [label for _, label in STABILITY_COLUMNS]
+    runs: dict = {}  # a run listed under two names (distinct_runs) is one line
+    for name, values in stability.items():
+        runs.setdefault(json.dumps([k_of.get(name), values], sort_keys=True), []).append(name)
     body = [
-        [name, _number(k_of.get(name)) if k_of.get(name) is not None else '-']
-        + [_number(values[key]) for key, _ in STABILITY_COLUMNS]
-        for name, values in stability.items()
+        [' = '.join(names), _number(k_of.get(names[0])) if k_of.get(names[0]) is not None else '-']
+        + [_number(stability[names[0]][key]) for key, _ in STABILITY_COLUMNS]
+        for names in runs.values()
     ]
     return [
         '## Stability (Eq. 26), measured',
