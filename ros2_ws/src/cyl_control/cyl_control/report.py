@@ -340,6 +340,10 @@ SCENARIO_PARAMETERS = (
     ('disturbances.external', 'external T_d (Eq. 36)'),
     ('trajectory', 'desired trajectory'),
     ('design_uncertainty.mass_scale', 'designed mass uncertainty bound'),
+    ('sensor.noise', 'measurement noise on q, dq'),
+    ('sensor.quantization', 'measurement quantisation'),
+    ('actuator.saturation', 'actuator torque saturation'),
+    ('actuator.delay_periods', 'command delay [control periods]'),
 )
 METRIC_COLUMNS = (
     ('rms_error', 'rms ‖e‖ [u]'),
