@@ -158,11 +158,8 @@ class BatchPid(BatchController, PidController):
         self.error_integral = np.zeros((3, self.size))
 
 
-class BatchComputedTorque(BatchController, ComputedTorqueController):
-    """``ComputedTorqueController`` (its ``torque``), (B,) gains and a (3, B) error integral."""
-
-    def reset(self) -> None:
-        self.error_integral = np.zeros((3, self.size))
+class BatchComputedTorque(BatchPid, ComputedTorqueController):
+    """``ComputedTorqueController`` (its ``torque``), the (B,) gains and integral of BatchPid."""
 
     def torque(self, t, q, dq, q_d, dq_d, ddq_d):
         return np.array(super().torque(t, q, dq, q_d, dq_d, ddq_d))

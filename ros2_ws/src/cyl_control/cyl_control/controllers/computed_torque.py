@@ -14,7 +14,7 @@ state-dependent k ||u_eq|| S. Unset, kd and kp are the robust law's effective PD
 (e = 0, dq = dq_d) ||u_eq|| of Eq. 29 is rho ||ddq_d|| + (alpha + beta) ||dq_d|| + phi; its mean
 over the run's control ticks, times k, is kd, and kp = c kd. The comparison with the robust law at
 these gains isolates what the robust term adds. The integral is the rectangle sum including the
-current sample, as the PID's.
+current sample, the PID's (``PidController``, whose law gives the feedback part).
 """
 
 from __future__ import annotations
@@ -23,7 +23,8 @@ from cyl_sim.integrator import seconds
 from cyl_sim.model import rigid_body_torque
 import numpy as np
 
-from .base import Controller, controller_schema
+from .base import controller_schema
+from .pid import PidController
 from .robust import robust_bounds
 
 
@@ -47,8 +48,12 @@ def robust_effective_gain(scenario, c: float, k: float) -> float:
     return k * total / count
 
 
-class ComputedTorqueController(Controller):
-    """Nominal computed torque with PD(+I) gains on the acceleration (module docstring)."""
+class ComputedTorqueController(PidController):
+    """
+    Nominal computed torque with PD(+I) gains on the acceleration (module docstring).
+
+    The PID law of ``PidController`` (its integral too) gives the acceleration's feedback part.
+    """
 
     name = 'computed_torque'
     schema = controller_schema(name)
@@ -62,18 +67,6 @@ class ComputedTorqueController(Controller):
             values['kp'] = values['c'] * values['kd']
         return values
 
-    def __init__(self, scenario, params):
-        super().__init__(scenario, params)
-        self.reset()
-
-    def reset(self) -> None:
-        self.error_integral = np.zeros(3)
-
     def torque(self, t, q, dq, q_d, dq_d, ddq_d):
-        error = q_d - q
-        self.error_integral = self.error_integral + error * self.period
-        gains = self.params
-        acceleration = (
-            ddq_d + gains.kd * (dq_d - dq) + gains.kp * error + gains.ki * self.error_integral
-        )
-        return rigid_body_torque(self.nominal, q, dq, dq_d, acceleration)
+        pid = super().torque(t, q, dq, q_d, dq_d, ddq_d)  # kp e + ki int(e) + kd de, on M0 below
+        return rigid_body_torque(self.nominal, q, dq, dq_d, ddq_d + pid)
