@@ -40,7 +40,8 @@ def test_user_file_is_merged_over_paper(tmp_path):
     [
         (
             'durtion: 3',
-            "unknown scenario key 'durtion'; allowed: actuator, control_period, design_uncertainty",
+            "unknown scenario key 'durtion'; allowed: actuator, control_period, "
+            'design_uncertainty',
         ),
         ('nominal: {J13: fast}', "scenario key 'nominal.J13' must be a number"),
         ('initial: {q: [1, 2]}', "scenario key 'initial.q' must be a list of 3 numbers"),
