@@ -21,6 +21,7 @@ from cyl_msgs_util.bag_reader import TruncatedBagWarning
 from cyl_msgs_util.bag_writer import BagWriter, DEFAULT_CHUNK_SIZE, OfferedQos
 from cyl_msgs_util.conversions import desired_window_msg, joint_state_msg
 from matplotlib.backends.backend_agg import FigureCanvasAgg
+from cyl_sim.scenario import load_scenario
 import numpy as np
 import pytest
 
@@ -130,22 +131,20 @@ def write_run_bag(
 
 
 def _assert_records_equal(actual, expected):
-    for field in dataclasses.fields(expected):
-        np.testing.assert_array_equal(
-            getattr(actual, field.name), getattr(expected, field.name), err_msg=field.name
-        )
+    for name in ('time',) + expected.signal_names:
+        np.testing.assert_array_equal(getattr(actual, name), getattr(expected, name), err_msg=name)
 
 
 def _prefix(record, count):
     return type(record)(
-        **{field.name: getattr(record, field.name)[:count] for field in dataclasses.fields(record)}
+        **{name: getattr(record, name)[:count] for name in ('time',) + record.signal_names}
     )
 
 
 def _without_ticks(record, ticks):
     keep = np.setdiff1d(np.arange(len(record.time)), list(ticks))
     return type(record)(
-        **{field.name: getattr(record, field.name)[keep] for field in dataclasses.fields(record)}
+        **{name: getattr(record, name)[keep] for name in ('time',) + record.signal_names}
     )
 
 
@@ -247,7 +246,9 @@ def test_torque_other_than_the_command_warns(paper_runs, period_ns, tmp_path):
     with pytest.warns(
         UserWarning, match=r'in 1 of 1000 periods the plant applied .* t = 0\.501 s'
     ):
-        _assert_records_equal(record_from_bag(path), record)
+        read = record_from_bag(path)
+    np.testing.assert_array_equal(read.tau_applied[1:], applied[:-1])  # the states' effort
+    _assert_records_equal(dataclasses.replace(read, tau_applied=record.tau_applied), record)
 
 
 def test_bag_without_commands_is_refused(paper_runs, period_ns, tmp_path):
@@ -391,7 +392,8 @@ def test_report_has_scenario_metrics_and_linked_figures(paper_runs, paper_rows, 
     text = write_report(tmp_path, scenario, paper_rows, figures).read_text()
     assert '| run length [s] | 1 |' in text and '| scenario | paper |' in text
     for row in paper_rows:
-        assert f'| {row["name"]} | {row["rms_error"]:.4g} |' in text
+        name = re.escape(row['name'])  # alone, or one of the names of a run listed once
+        assert re.search(rf'\| [^|]*\b{name}\b[^|]* \| {row["rms_error"]:.4g} \|', text)
     links = re.findall(r'!\[[^]]*\]\(([^)]+)\)', text)
     assert len(links) == 10 and all(
         link.startswith('figures/') and (tmp_path / link).is_file() for link in links
@@ -436,3 +438,26 @@ def test_report_without_comparison_runs_has_no_comparison(paper_rows, tmp_path):
     rows = [row for row in paper_rows if row['name'] in ('robust_sign', 'robust_linear')]
     text = write_report(tmp_path, {'name': 'paper'}, rows, []).read_text()
     assert '## Comparison' not in text and '- Figs. 1 and 3' in text and '- Figs. 9-10' not in text
+
+
+@pytest.mark.parametrize('scale, inside, needed', [(1.2, True, '1.2'), (1.5, False, '1.5')])
+def test_report_says_the_design_bound_and_the_gain_the_derivation_needs(
+    paper_rows, tmp_path, scale, inside, needed
+):
+    config = load_scenario({'true_mass_scale': scale}).config
+    text = write_report(tmp_path, config, paper_rows, []).read_text()
+    assert ('inside the design bound' in text) == inside
+    assert ('outside the design bound' in text) != inside
+    assert f"For this scenario's plant k ≥ {needed} " in text
+    assert 'robust_linear (k = 1)' in text and 'uncertain_k2' not in text.split('Runs of')[1][:200]
+
+
+def test_report_lists_a_run_once_and_counts_only_metrics_some_run_reaches(paper_rows, tmp_path):
+    rows = _rows_with(
+        paper_rows, **{name: {'settling_time': None} for name in ('robust', 'pid', 'fopid')},
+        adaptive_optimal={'settling_time': None},
+    )
+    text = write_report(tmp_path, {'name': 'paper'}, rows, []).read_text()
+    metrics = text.split('## Metrics')[1].split('## ')[0]
+    assert '| robust_linear = uncertain_k1 |' in metrics and '| uncertain_k1 |' not in metrics
+    assert 'on 5 of 5 metrics' in text and 'settling_time: reached by none' in text

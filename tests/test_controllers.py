@@ -11,6 +11,7 @@ from cyl_control.controllers.adaptive_optimal import linearised_error_dynamics, 
 from cyl_control.controllers.robust import robust_bounds, sliding_surface
 from cyl_control.engine import run_offline
 from cyl_control.fractional import GrunwaldLetnikov
+from cyl_sim.scenario import load_scenario
 import numpy as np
 import pytest
 from scipy.special import gamma
@@ -32,6 +33,41 @@ def test_pid_law(paper):
     error = np.subtract(STATE['q_d'], STATE['q'])
     expected = 20 * error + 2 * error * paper.period + 30 * np.subtract(STATE['dq_d'], STATE['dq'])
     assert np.allclose(tau, expected)
+
+
+def test_computed_torque_law_is_its_closed_form(paper):
+    controller = make_controller('computed_torque', paper, kp=400.0, kd=40.0, ki=10.0)
+    q, dq = np.array(STATE['q']), np.array([0.2, -0.1, 0.3])
+    q_d, dq_d, ddq_d = (np.array(STATE[name]) for name in ('q_d', 'dq_d', 'ddq_d'))
+    e, de = q_d - q, dq_d - dq
+    a = ddq_d + 40.0 * de + 400.0 * e + 10.0 * e * paper.period
+    radial = 5.0  # m2 + 4 m3 of the nominal model
+    expected = [
+        (1.0 + radial * q[1] ** 2) * a[0] + radial * q[1] * (dq[1] * dq_d[0] + dq[0] * dq_d[1]),
+        radial * a[1] - radial * q[1] * dq[0] * dq_d[0],
+        a[2] - 9.81,
+    ]
+    np.testing.assert_allclose(controller.compute(0.0, q, dq, q_d, dq_d, ddq_d), expected)
+
+
+def test_computed_torque_defaults_to_the_robust_effective_pd(paper):
+    controller = make_controller('computed_torque', paper)
+    bounds = robust_bounds(paper, 15.0)
+    times = np.arange(paper.num_ticks + 1) * paper.period
+    samples = [paper.trajectory.sample(t) for t in times]
+    mean_bound = np.mean(
+        [
+            bounds['rho'] * np.linalg.norm(ddq_d)
+            + (bounds['alpha'] + bounds['beta']) * np.linalg.norm(dq_d)
+            + bounds['phi']
+            for _, dq_d, ddq_d in samples
+        ]
+    )
+    assert controller.values['kd'] == pytest.approx(mean_bound, rel=1e-12)
+    assert controller.values['kp'] == pytest.approx(15.0 * mean_bound, rel=1e-12)
+    doubled = make_controller('computed_torque', paper, k=2.0, c=10.0)
+    assert doubled.values['kd'] == pytest.approx(2.0 * mean_bound, rel=1e-12)
+    assert doubled.values['kp'] == pytest.approx(20.0 * mean_bound, rel=1e-12)
 
 
 def test_robust_law_by_mode(paper):
@@ -130,10 +166,31 @@ def test_riccati_residual_is_zero(paper):
 def test_parameter_estimates_move_toward_the_true_values(excited):
     true = excited.plant.params.linear_parameters()
     initial_gap = np.linalg.norm(excited.nominal.linear_parameters() - true)
-    for gain, shrink in [(2.0, 0.5), (10.0, 0.05)]:
-        controller = make_controller('adaptive_optimal', excited, adaptation_gain=gain)
+    for gain, shrink in [(2.0, 0.5), (10.0, 0.05)]:  # the pure gradient law: no leakage
+        controller = make_controller('adaptive_optimal', excited, adaptation_gain=gain, sigma=0.0)
         run_offline(excited, controller)
         assert np.linalg.norm(controller.theta - true) < shrink * initial_gap, gain
+
+
+def test_sigma_modification_leaks_the_estimates_toward_the_nominal(paper):
+    controller = make_controller('adaptive_optimal', paper, sigma=3.0, adaptation_gain=2.0)
+    prior = paper.nominal.linear_parameters()
+    controller.theta = 1.5 * prior
+    q_d, dq_d, ddq_d = paper.trajectory.sample(0.0)
+    controller.compute(0.0, q_d, dq_d, q_d, dq_d, ddq_d)  # on the reference: s = 0, Y' s = 0
+    expected = 1.5 * prior - paper.period * 2.0 * 3.0 * (0.5 * prior)
+    np.testing.assert_allclose(controller.theta, expected, rtol=1e-12)
+
+
+def test_sigma_modification_keeps_the_estimates_off_the_projection_floor():
+    scenario = load_scenario({'duration': 2.0})
+    estimates = {}
+    for sigma in (0.0, 1.0):
+        controller = make_controller('adaptive_optimal', scenario, sigma=sigma)
+        run_offline(scenario, controller)
+        estimates[sigma] = controller.theta / scenario.nominal.linear_parameters()
+    assert estimates[0.0][0] < 0.7  # J13: drifting toward the floor of 0.2 x nominal
+    assert estimates[1.0][0] > 0.8 and abs(estimates[1.0][1] - 1.0) < 0.05  # near theta0
 
 
 def test_paper_ranking(paper):

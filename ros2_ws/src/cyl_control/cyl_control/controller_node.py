@@ -4,20 +4,22 @@ Controller node shell: hosts any controller of ``cyl_control.controllers``.
 The hosted controller answers /joint_states with /joint_commands.
 
 Each executable (``robust_controller``, ``pid_controller``, ``fopid_controller``,
-``adaptive_optimal_controller``) is this node with its ``controller`` parameter preset;
-``controller_host`` starts with the robust controller. Every controller constant is the parameter
-``<controller>.<name>`` (e.g. ``robust.mode``, ``pid.kp``), declared with its description and
-range. Setting ``controller`` or a gain of the active controller at run time hands over to the new
-controller bumplessly (``cyl_control.switching``); an invalid value is refused with the reason.
+``adaptive_optimal_controller``, ``computed_torque_controller``) is this node with its
+``controller`` parameter preset; ``controller_host`` starts with the robust controller. Every
+controller constant is the parameter ``<controller>.<name>`` (e.g. ``robust.mode``, ``pid.kp``),
+declared with its description and range. Setting ``controller`` or a gain of the active controller
+at run time hands over to the new controller bumplessly (``cyl_control.switching``); an invalid
+value is refused with the reason.
 
 The node takes states and desired only of its run (``run_id``, their header.frame_id; a state of
-another run is refused from its header, before it is deserialised) and stamps its commands with
-it; what it refused is counted and reported on /diagnostics at WARN once a second of wall time.
-A state is answered with the desired for its stamp from /desired, or the latest earlier desired
-when it is at most ``desired_tolerance`` s older; otherwise the state waits for its desired and a
-diagnostic says so. A repeated state (the plant re-publishing) gets the same command again without
-recomputing. A state that is not finite or does not name joint1..3 gets no command, only a
-diagnostic; no exception escapes a callback.
+another run is refused from its header, before it is deserialised) and stamps its commands with it;
+what it refused is counted and reported on /diagnostics at WARN once a second of wall time. A state
+is answered with the desired for its stamp from /desired, or the latest earlier desired when it is
+at most ``desired_tolerance`` s older; otherwise the state waits for its desired and a diagnostic
+says so. The controller sees a state as the scenario's sensor measures it (``cyl_sim.sensing``:
+noise and quantisation, keyed by the state's tick). A repeated state (the plant re-publishing) gets
+the same command again without recomputing. A state that is not finite or does not name joint1..3
+gets no command, only a diagnostic; no exception escapes a callback.
 """
 
 from __future__ import annotations
@@ -73,6 +75,7 @@ class ControllerNode(Node):
         self.refused = Counter()  #: messages refused, by topic (another run's, or malformed)
         self.reported_refusals = 0
         self.desired = DesiredBuffer(round(1e9 * self.settings.desired_tolerance))
+        self.sensor = self.scenario.make_sensor()  #: what the controller measures of a state
         for name, cls in CONTROLLERS.items():
             declare_parameters(self, cls.schema, prefix=name)  # no default: derived, left unset
         try:
@@ -236,6 +239,8 @@ class ControllerNode(Node):
                 f'{seconds(stamp):g} s; waiting for /desired'
             )
         self.pending_state = None
+        if not self.sensor.ideal:
+            q, dq = self.sensor.measure(stamp // self.scenario.period_ns, q, dq)
         torque = self.switch.compute(seconds(stamp), q, dq, *desired)
         command = self.command_codec.encode(stamp, effort=torque)
         self.last_answer = (stamp, command)
@@ -264,4 +269,5 @@ robust_main = _main_for('robust')
 pid_main = _main_for('pid')
 fopid_main = _main_for('fopid')
 adaptive_optimal_main = _main_for('adaptive_optimal')
+computed_torque_main = _main_for('computed_torque')
 host_main = _main_for('robust', 'controller_host')

@@ -12,15 +12,18 @@ the sign mode's chattering is visible.
 from __future__ import annotations
 
 from dataclasses import dataclass
+import json
 import math
 import os
 from pathlib import Path
 
+from cyl_sim.scenario import load_scenario
 from matplotlib.figure import Figure
 import numpy as np
 
 from .experiments import PAPER_SERIES
 from .metrics import SETTLING_THRESHOLD
+from .stability import REACHING_THRESHOLD, ULTIMATE_WINDOW
 
 
 MAX_PLOT_POINTS = 2000  #: points per plotted line of a decimated series
@@ -391,13 +394,17 @@ SCENARIO_PARAMETERS = (
     ('disturbances.external', 'external T_d (Eq. 36)'),
     ('trajectory', 'desired trajectory'),
     ('design_uncertainty.mass_scale', 'designed mass uncertainty bound'),
+    ('sensor.noise', 'measurement noise on q, dq'),
+    ('sensor.quantization', 'measurement quantisation'),
+    ('actuator.saturation', 'actuator torque saturation'),
+    ('actuator.delay_periods', 'command delay [control periods]'),
 )
 METRIC_COLUMNS = (
-    ('rms_error', 'rms ‖e‖'),
-    ('iae', 'IAE [s]'),
-    ('ise', 'ISE [s]'),
-    ('itae', 'ITAE [s²]'),
-    ('final_error_norm', 'final ‖e‖'),
+    ('rms_error', 'rms ‖e‖ [u]'),
+    ('iae', 'IAE [u s]'),
+    ('ise', 'ISE [u² s]'),
+    ('itae', 'ITAE [u s²]'),
+    ('final_error_norm', 'final ‖e‖ [u]'),
     ('settling_time', 'settling [s]'),
     ('peak_torque', 'peak torque [N m, N, N]'),
     ('torque_total_variation', 'torque TV'),
@@ -458,11 +465,32 @@ def _scenario_section(config: dict) -> list[str]:
     return ['## Scenario', ''] + _table(('parameter', 'value'), rows)
 
 
+def distinct_runs(rows: list) -> list[tuple[str, dict]]:
+    """
+    Return (names, row) once per distinct run of ``rows``, in order.
+
+    Rows of the same controller, constants and scenario with equal metrics are one run listed
+    under several names (the paper's robust_linear is its uncertain_k1): ``names`` joins them.
+    """
+    groups: dict = {}
+    for row in rows:
+        key = json.dumps(
+            {k: v for k, v in row.items() if k not in ('name', 'bag')}, sort_keys=True
+        )
+        groups.setdefault(key, []).append(row)
+    return [(' = '.join(r['name'] for r in group), group[0]) for group in groups.values()]
+
+
 def _metrics_section(rows: list) -> list[str]:
     header = ['run'] + [label for _, label in METRIC_COLUMNS]
-    body = [[row['name']] + [_number(row[key]) for key, _ in METRIC_COLUMNS] for row in rows]
+    body = [
+        [names] + [_number(row[key]) for key, _ in METRIC_COLUMNS]
+        for names, row in distinct_runs(rows)
+    ]
     note = (
-        "‖e‖ mixes rad (q1) and m (q2, q3) as the paper's error norms; settling: the time after "
+        "u: ‖e‖'s unit, which mixes rad (q1) and m (q2, q3) as the paper's error norms do "
+        "(torques are per joint, [N m, N, N]); a run that appears in two of the paper's series is "
+        'listed once, under both names; settling: the time after '
         f'which ‖e‖ < {SETTLING_THRESHOLD:g} to the end ("never" when it does not); torque TV: '
         'Σ|τ_k+1 − τ_k| over joints and ticks, large under chattering.'
     )
@@ -539,11 +567,13 @@ def _comparison_section(by_name: dict) -> list[str]:
         body.append(row)
         if best is not None:
             wins.setdefault(best, []).append(metric)
+    won = [metric for metrics in wins.values() for metric in metrics]
+    reached = len(won)  # a metric no run reaches (no run settles, say) is not counted
+    unreached = [metric for metric in TRACKING_METRICS if metric not in won]
     summary = '; '.join(
-        f'{name} tracked best on {len(metrics)} of {len(TRACKING_METRICS)} metrics '
-        f'({", ".join(metrics)})'
+        f'{name} tracked best on {len(metrics)} of {reached} metrics ({", ".join(metrics)})'
         for name, metrics in wins.items()
-    )
+    ) + (f' ({", ".join(unreached)}: reached by none)' if unreached and wins else '')
     return [
         '## Comparison (Figs. 9-10)',
         '',
@@ -687,12 +717,204 @@ def _observations_section(by_name: dict) -> list[str]:
     ]
 
 
-def write_report(out_dir, scenario_config: dict, rows: list, figures) -> Path:
+FAIR_COLUMNS = (
+    ('rms_error', 'rms ‖e‖ [u]'),
+    ('iae', 'IAE [u s]'),
+    ('final_error_norm', 'final ‖e‖ [u]'),
+    ('peak_torque', 'peak torque [N m, N, N]'),
+    ('rms_torque', 'rms torque [N m, N, N]'),
+    ('torque_total_variation', 'torque TV'),
+)
+
+
+def fair_section(robust_row: dict, rows: list) -> list[str]:
+    """
+    Return report.md's fair comparison: the robust run against the computed-torque ``rows``.
+
+    Each of ``rows`` has its metrics and ``kp``, ``kd``, ``gain_factor`` (``fair.gains``).
+    """
+    header = ['run', 'kp [1/s²]', 'kd [1/s]'] + [label for _, label in FAIR_COLUMNS]
+    body = [[robust_row['name'], 'c k ‖u_eq(t)‖', 'k ‖u_eq(t)‖']] + [
+        [row['name'], _number(row['kp']), _number(row['kd'])] for row in rows
+    ]
+    for line, row in zip(body, [robust_row] + rows):
+        line += [_number(row[key]) for key, _ in FAIR_COLUMNS]
+    lines = [
+        '## Fair comparison (not in the paper): robust vs computed torque',
+        '',
+        "The runs above are the paper's series. Here the robust run meets `computed_torque`: the "
+        "robust law's own feed-forward M0 ddq_d + C0 dq_d + G0 with a fixed PD on M0, so the "
+        "difference is the robust term alone. `computed_torque`: the robust law's mean "
+        'effective PD (kd = k × mean ‖u_eq‖ of Eq. 29 along the desired trajectory, kp = c kd; '
+        'c = 15, k = 1). `computed_torque_budget`: both gains scaled by one factor, the largest '
+        "found for which its peak torque stays within the robust run's on every joint. "
+        "u: ‖e‖'s unit, mixing rad (q1) and m (q2, q3) as the paper's error norms.",
+        '',
+    ] + _table(header, body) + ['']
+    what = {
+        'computed_torque': 'at matched gains',
+        'computed_torque_budget': 'at matched peak torque',
+    }
+    for row in rows:
+        ratio = row['rms_error'] / robust_row['rms_error']
+        lines.append(
+            f'- {what.get(row["name"], row["name"])} (gain factor {row["gain_factor"]:.4g}): '
+            f"computed torque's rms ‖e‖ is {ratio:.3g} × the robust law's "
+            f'({"larger" if ratio > 1 else "smaller"}); its peak torque '
+            f'{_number(row["peak_torque"])} against {_number(robust_row["peak_torque"])}.'
+        )
+    return lines
+
+
+def required_gain(scenario) -> float:
+    """
+    Return the k the stability argument of Eq. 26 needs for ``scenario``'s plant.
+
+    With M0 in place of M in Eq. 8 the surface obeys dS/dt = -M^-1 M0 u + (terms Eq. 29 bounds),
+    so k ||u_eq|| lambda_min(M^-1 M0) >= ||u_eq|| asks k >= lambda_max(M0^-1 M), the plant's
+    ``mass_ratio``, and k >= 1 for a plant no heavier than the model.
+    """
+    return max(1.0, scenario.mass_ratio)
+
+
+def design_section(config: dict, rows: list) -> list[str]:
+    """
+    Return report.md's design-bound and gain-condition section for the scenario ``config``.
+
+    It says whether the true masses are inside ``design_uncertainty.mass_scale`` and which k the
+    derivation requires, and names the robust rows (of this scenario) whose k is below it.
+    """
+    scenario = load_scenario(config)
+    bound, scale = config['design_uncertainty']['mass_scale'], config['true_mass_scale']
+    inside = (
+        'outside the design bound: the derived constants of Eq. 29 do not cover this plant'
+        if scenario.outside_design_bound
+        else 'inside the design bound'
+    )
+    needed = required_gain(scenario)
+    below = [
+        f'{row["name"]} (k = {row["k"]:g})'
+        for row in rows
+        if row.get('controller') == 'robust'
+        and row.get('scenario') == scenario.name
+        and row['k'] < needed
+    ]
+    return [
+        '## Design bound and gain condition',
+        '',
+        f'- True masses {scale:g} × nominal (J13, m2, m3), design bound |true / nominal − 1| ≤ '
+        f'{bound:g}: {inside}.',
+        '- Eq. 8 uses M0 for the unknown M, so dS/dt = −M⁻¹M0 u + (terms bounded by ‖u_eq‖): '
+        "the argument of Eq. 26 needs k ≥ λ_max(M0⁻¹M), not k ≥ 1. For this scenario's plant "
+        f'k ≥ {needed:.4g} (1 + s = {1 + bound:g} over the design bound). '
+        + (
+            f'Runs of this scenario below it: {", ".join(below)}.'
+            if below
+            else 'Every robust run of this scenario meets it.'
+        ),
+        '- Axis convention: G = [0, 0, −m3 g] (Eq. 33) makes q3 accelerate at +g under zero '
+        'torque, so positive q3 points down (along gravity).',
+    ]
+
+
+STABILITY_FIGURE_RUNS = ('robust_sign', 'robust_linear', 'robust', 'computed_torque')
+
+
+def stability_figure(signals: dict, out_dir) -> Path:
+    """
+    Write ``out_dir/stability_lyapunov.png``: V(t), dV/dt and ||S(t)|| of the runs.
+
+    ``signals`` maps run names to ``stability.stability_signals``; those of STABILITY_FIGURE_RUNS
+    present are drawn.
+    """
+    figure, axes = _figure(3, 1, 'Lyapunov function V = SᵀM0S/2 along the runs (Eq. 26)')
+    drawn = [name for name in STABILITY_FIGURE_RUNS if name in signals]
+    for name in drawn:
+        values = signals[name]
+        label = run_label(name)
+        axes[0, 0].plot(*decimate(values['time'], values['V']), linewidth=1.0, label=label)
+        axes[1, 0].plot(*decimate(values['time'][:-1], values['dV']), linewidth=0.8, label=label)
+        axes[2, 0].plot(
+            *decimate(values['time'], values['surface_norm']), linewidth=1.0, label=label
+        )
+    threshold = axes[2, 0].axhline(
+        REACHING_THRESHOLD,
+        color='0.4',
+        linestyle=':',
+        linewidth=1.0,
+        label=f'reaching threshold {REACHING_THRESHOLD:g}',
+    )
+    for axis, ylabel, scale in (
+        (axes[0, 0], 'V [J]', 'log'),
+        (axes[1, 0], 'dV/dt [W]', 'symlog'),
+        (axes[2, 0], r'$\|S\|$ [rad/s, m/s]', 'log'),
+    ):
+        axis.set_yscale(scale)
+        axis.set_ylabel(ylabel)
+        axis.grid(alpha=0.3, which='both')
+    axes[0, 0].legend(fontsize='small', ncol=2, loc='upper right')
+    axes[2, 0].legend(handles=[threshold], fontsize='small', loc='upper right')
+    axes[2, 0].set_xlabel(TIME_LABEL)
+    return _save(figure, Path(out_dir) / 'stability_lyapunov.png')
+
+
+STABILITY_COLUMNS = (
+    ('c', 'c [1/s]'),
+    ('lyapunov_initial', 'V(0)'),
+    ('lyapunov_final', 'V(end)'),
+    ('lyapunov_rising_fraction', 'periods with dV/dt > 0'),
+    ('reaching_time', 'reaching [s]'),
+    ('surface_bound', 'ultimate ‖S‖'),
+    ('error_bound', 'ultimate ‖e‖'),
+)
+
+
+def stability_section(stability: dict, rows: list) -> list[str]:
+    """
+    Return report.md's measured stability: ``stability`` maps runs to ``stability_metrics``.
+
+    ``rows`` give each robust run's k, set beside the k the gain condition asks of its scenario.
+    """
+    k_of = {row['name']: row.get('k') for row in rows}
+    header = ['run', 'k'] + [label for _, label in STABILITY_COLUMNS]
+    runs: dict = {}  # a run listed under two names (distinct_runs) is one line
+    for name, values in stability.items():
+        runs.setdefault(json.dumps([k_of.get(name), values], sort_keys=True), []).append(name)
+    body = [
+        [' = '.join(names), _number(k_of.get(names[0])) if k_of.get(names[0]) is not None else '-']
+        + [_number(stability[names[0]][key]) for key, _ in STABILITY_COLUMNS]
+        for names in runs.values()
+    ]
+    return [
+        '## Stability (Eq. 26), measured',
+        '',
+        'V = SᵀM0(q)S/2 with M0 the nominal inertia (the model the controller knows; the '
+        "paper's V uses the true M, here 1.2 × M0 in `paper`), S = de + c e (computed torque: "
+        "c = kp / kd), dV/dt from the true plant's acceleration under the applied torque (right "
+        'derivative at each tick). Reaching: the first time after which ‖S‖ < '
+        f'{REACHING_THRESHOLD:g} to the end ("never" when it does not); ultimate bounds: the '
+        'largest ‖S‖ [rad/s, m/s mixed] and ‖e‖ [rad, m mixed] over the last '
+        f'{ULTIMATE_WINDOW:.0%} of the run. u_rs (linear mode) is bounded, not asymptotic: under '
+        'uncertainty S settles to a band, not to zero, and V rises in part of the periods.',
+        '',
+    ] + _table(header, body)
+
+
+def fair_figure(records: dict, out_dir) -> Path:
+    """Write ``out_dir/fair_error_norm.png``: ||e(t)|| of the robust and computed-torque runs."""
+    figure = error_norm_figure(records, 'Fair comparison: robust vs computed torque (same model)')
+    return _save(figure, Path(out_dir) / 'fair_error_norm.png')
+
+
+def write_report(
+    out_dir, scenario_config: dict, rows: list, figures, extra_sections=()
+) -> Path:
     """
     Write ``out_dir/report.md``, all computed from ``rows``.
 
     It has the scenario, metrics of every row, the figures (relative links), the comparison of the
-    robust controller with the baselines and the paper's observations checked.
+    robust controller with the baselines and the paper's observations checked, then each of
+    ``extra_sections`` (lists of lines) before the figures.
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -700,9 +922,11 @@ def write_report(out_dir, scenario_config: dict, rows: list, figures) -> Path:
     sections = [
         ['# Cylindrical manipulator: robust control runs'],
         _scenario_section(scenario_config),
+        design_section(scenario_config, rows) if 'design_uncertainty' in scenario_config else [],
         _metrics_section(rows),
         _comparison_section(by_name),
         _observations_section(by_name),
+        *extra_sections,
         _figures_section(out_dir, figures),
     ]
     path = out_dir / 'report.md'
