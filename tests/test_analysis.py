@@ -20,8 +20,8 @@ from cyl_msgs_util import qos
 from cyl_msgs_util.bag_reader import TruncatedBagWarning
 from cyl_msgs_util.bag_writer import BagWriter, DEFAULT_CHUNK_SIZE, OfferedQos
 from cyl_msgs_util.conversions import desired_window_msg, joint_state_msg
-from matplotlib.backends.backend_agg import FigureCanvasAgg
 from cyl_sim.scenario import load_scenario
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 import numpy as np
 import pytest
 
