@@ -235,7 +235,7 @@ def test_grid_sample_and_rows(scenario):
         0.9 <= i.mass_scale <= 1.1 for i in drawn
     )
     rows = run_batch(short(scenario, 0.2), instances[:2] + [Instance()]).rows()
-    assert {'controller', 'mode', 'k', 'c', 'mass_scale', 'finite', 'saturated'} | set(
+    assert {'controller', 'mode', 'k', 'c', 'mass_scale', 'finite', 'inside', 'saturated'} | set(
         METRIC_KEYS
     ) == set(rows[0])
     assert (

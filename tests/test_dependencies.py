@@ -35,6 +35,8 @@ ROSDEP_KEYS = {
     'mcap': 'python3-mcap-pip',
     'rosbags': 'python3-rosbags-pip',
     'zstandard': 'python3-zstandard',
+    'distributed': 'python3-distributed',
+    'pyarrow': 'python3-pyarrow',
 }
 
 

@@ -55,6 +55,28 @@ from .metrics import METRIC_KEYS, SETTLING_THRESHOLD
 
 
 DEFAULT_CHUNK = 8192
+#: The scenario keys (dotted prefixes) this engine integrates as the offline engine does: a
+#: scenario that differs from paper's in another key needs the offline engine
+#: (``cyl_control.study`` decides so by ``integrates``).
+SCENARIO_KEYS = (
+    'name',
+    'duration',
+    'control_period',
+    'substeps',
+    'initial',
+    'nominal',
+    'true_mass_scale',
+    'disturbances.viscous',
+    'disturbances.static',
+    'disturbances.external',
+    'trajectory',
+    'design_uncertainty',
+)
+
+
+def integrates(key: str) -> bool:
+    """Return True when the dotted scenario ``key`` is one this engine integrates."""
+    return any(key == prefix or key.startswith(prefix + '.') for prefix in SCENARIO_KEYS)
 
 
 @dataclass(frozen=True)
@@ -291,6 +313,7 @@ class BatchResult:
     time: np.ndarray  #: t_k [s], (N+1,)
     metrics: list  #: one ``compute_metrics``-shaped dict per instance
     finite: np.ndarray  #: (B,) bool: the state stayed finite (else its metrics are meaningless)
+    inside: np.ndarray  #: (B,) bool: q2, q3 stayed in the workspace box of ``limits`` every tick
     saturated: np.ndarray  #: (B,) ticks at which the torque limit clamped the command
     wall_time: float  #: seconds spent integrating (controllers, plant, metrics)
     record: RunRecord | None = None  #: with record=True: every run, (B, N+1, 3); else None
@@ -305,15 +328,16 @@ class BatchResult:
         Return one dict per instance.
 
         Its keys: controller, mode, k, c (the values used, defaults included), mass_scale (the
-        effective one), finite, saturated and the metrics (non-finite values as None).
+        effective one), finite, inside, saturated and the metrics (non-finite values as None).
         """
         rows = []
-        for instance, scale, values, metrics, finite, saturated in zip(
+        for instance, scale, values, metrics, finite, inside, saturated in zip(
             self.instances,
             self.mass_scales,
             self.values,
             self.metrics,
             self.finite,
+            self.inside,
             self.saturated,
         ):
             row = {
@@ -323,6 +347,7 @@ class BatchResult:
                 'c': values.get('c'),
                 'mass_scale': float(scale),
                 'finite': bool(finite),
+                'inside': bool(inside),
                 'saturated': int(saturated),
             }
             rows.append(row | {key: _finite_or_none(value) for key, value in metrics.items()})
@@ -378,8 +403,9 @@ def _run_chunk(
     """
     Integrate the instances of true masses ``masses`` x nominal, ticks at ``time_axis`` [s].
 
-    Return (StreamingMetrics.result arrays, finite (B,), saturated (B,), the chunk's RunRecord or
-    None).
+    Return (StreamingMetrics.result arrays, finite (B,), inside (B,), saturated (B,), the chunk's
+    RunRecord or None); inside: q2 and q3 stayed in the workspace box of ``limits`` after every
+    step, which the offline engine checks (a NaN is outside).
     """
     size, count = len(masses), len(time_axis)
     nominal = scenario.nominal
@@ -396,6 +422,8 @@ def _run_chunk(
     X[:3], X[3:] = scenario.q0[:, None], scenario.dq0[:, None]
     limit = np.asarray(limits.torque_limit, dtype=float)[:, None]
     saturated = np.zeros(size, dtype=np.int64)
+    inside = np.ones(size, dtype=bool)
+    (r_low, r_high), (z_low, z_high) = limits.radial_range, limits.vertical_range
     metrics = StreamingMetrics(size)
     # while integrating: (N+1, 3, B) buffers, each tick's (3, B) signals stored contiguously
     recorded = {name: np.empty((count, 3, size)) for name in RunRecord.SIGNALS} if record else None
@@ -421,6 +449,7 @@ def _run_chunk(
             clamped = np.clip(torque, -limit, limit)
             saturated += np.any(clamped != torque, axis=0)
             X = _step(plant.joint_acceleration, X, clamped, t, h, substeps)
+            inside &= (r_low <= X[1]) & (X[1] <= r_high) & (z_low <= X[2]) & (X[2] <= z_high)
         if progress is not None and k % 1000 == 0:
             progress(done + size * k, total)
     finite = np.all(np.isfinite(X), axis=0)
@@ -432,7 +461,7 @@ def _run_chunk(
             **{name: values.transpose(2, 0, 1) for name, values in recorded.items()},
         )
     )
-    return metrics.result(scenario.period_ns), finite, saturated, chunk_record
+    return metrics.result(scenario.period_ns), finite, inside, saturated, chunk_record
 
 
 def _chunk_groups(scenario, controllers, keys, members) -> list:
@@ -483,6 +512,7 @@ def run_batch(
     metrics from its ``metrics()``; otherwise they are streamed.
     ``progress(instance_ticks_done, total)`` is called every 1000 ticks (with ``workers`` > 1:
     after each chunk). A non-finite state does not stop the batch: that instance is ``finite``
+    False; one that leaves the workspace box (where the offline engine stops) is ``inside``
     False. ``workers`` > 1 integrates the chunks in that many processes (spawned, then warmed up
     before the clock of ``wall_time`` starts); the results are the same.
     """
@@ -550,14 +580,17 @@ def run_batch(
                 if progress is not None:
                     progress(done, total)
             wall_time = time.perf_counter() - started
-    metric_arrays, finite, saturated = {}, np.empty(size, bool), np.empty(size, np.int64)
+    metric_arrays, saturated = {}, np.empty(size, np.int64)
+    finite, inside = np.empty(size, bool), np.empty(size, bool)
     signals = {name: np.empty((size, count, 3)) for name in RunRecord.SIGNALS} if record else None
-    for (members, _), (arrays, chunk_finite, chunk_saturated, chunk_record) in zip(jobs, outputs):
+    for (members, _), output in zip(jobs, outputs):
+        arrays, chunk_finite, chunk_inside, chunk_saturated, chunk_record = output
         for key, value in arrays.items():
             metric_arrays.setdefault(key, np.empty(value.shape[:-1] + (size,)))[..., members] = (
                 value
             )
-        finite[members], saturated[members] = chunk_finite, chunk_saturated
+        finite[members], inside[members] = chunk_finite, chunk_inside
+        saturated[members] = chunk_saturated
         if record:
             for name, values in signals.items():
                 values[members] = getattr(chunk_record, name)
@@ -570,6 +603,7 @@ def run_batch(
         time=time_axis,
         metrics=metrics,
         finite=finite,
+        inside=inside,
         saturated=saturated,
         wall_time=wall_time,
         record=batch_record,
@@ -603,5 +637,6 @@ def format_sweep_table(rows: list) -> str:
             f'{number(row["settling_time"], ".3f"):>9}{number(peak, ".4g"):>10}'
             f'{number(row["torque_total_variation"], ".4g"):>11}'
             + ('' if row['finite'] else '  diverged')
+            + ('' if row['inside'] or not row['finite'] else '  left the workspace')
         )
     return '\n'.join(lines)

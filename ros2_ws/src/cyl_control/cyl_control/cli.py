@@ -7,6 +7,7 @@
     cyl analyze out/paper/bags/* --out out/analysis
     cyl replay out/paper/bags/robust --rate 2
     cyl reindex bags/run1        (a killed recorder's bag: MCAP summary and metadata.yaml rebuilt)
+    cyl study SPEC.yaml --out out/study   (Monte Carlo robustness study on Dask)
 
 Every subcommand has --help. Bad input (unknown controller, scenario key, parameter value) prints
 one line and exits with status 2; a run that fails (the plant leaves its workspace or its state
@@ -21,7 +22,7 @@ import sys
 import tempfile
 
 from cyl_sim.safety import RunFailed
-from cyl_sim.scenario import ScenarioError
+from cyl_sim.scenario import parse_setting, ScenarioError, settings_overrides
 
 from . import budget
 from .controllers import CONTROLLERS
@@ -41,6 +42,13 @@ def _parameter(text: str):
         return name, float(value)
     except ValueError:
         return name, value
+
+
+def _setting(text: str):
+    try:
+        return parse_setting(text)
+    except ScenarioError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
 
 
 def _add_common(parser):
@@ -81,6 +89,15 @@ def build_parser() -> argparse.ArgumentParser:
         default=[],
         metavar='NAME=VALUE',
         help='override a controller parameter, e.g. --param k=2 (repeatable)',
+    )
+    run.add_argument(
+        '--set',
+        type=_setting,
+        action='append',
+        default=[],
+        metavar='KEY=VALUE',
+        help='override a scenario key (dotted, as in the scenario files), e.g. --set '
+             'true_mass_scale=1.5 --set disturbances.external.amplitude=[5,5,5] (repeatable)',
     )
     _add_common(run)
 
@@ -194,11 +211,54 @@ def build_parser() -> argparse.ArgumentParser:
         help='processes integrating chunks of the batch in parallel (default: 1)',
     )
     sweep.add_argument('--out', type=Path, metavar='DIR', help='write DIR/sweep.json')
+    _add_study(commands)
     return parser
 
 
+def _add_study(commands) -> None:
+    study = commands.add_parser(
+        'study',
+        help='Monte Carlo robustness study of the controllers over random scenarios, on Dask',
+        description='Run every controller on random samples of the scenario (distributions over '
+                    'scenario keys, cyl_control.study) on Dask: an embedded LocalCluster (one '
+                    'worker process per CPU by default) or --scheduler. Writes DIR/study.parquet '
+                    'and DIR/study.csv (one row per sample and controller: the sampled values, '
+                    'status, every metric, the cyl run command that repeats it), figures and '
+                    "DIR/study.md. The flags override the spec file's fields; without a file "
+                    'the mass scale is drawn uniformly from --mass-range. Ctrl-C stops the '
+                    'workers and writes the finished rows to DIR/partial.csv only.',
+    )
+    study.add_argument('spec', nargs='?', type=Path, metavar='SPEC.yaml',
+                       help='study spec (see examples/studies/)')
+    study.add_argument('--out', type=Path, default=Path('out/study'), metavar='DIR',
+                       help='output directory (default: out/study)')
+    study.add_argument('--samples', type=int, metavar='N', help='number of samples')
+    study.add_argument('--seed', type=int, metavar='SEED', help='seed of the samples')
+    study.add_argument('--controllers', nargs='+', metavar='C',
+                       help='controllers: NAME or NAME:MODE, or all (default: every registered '
+                            'controller, robust in every mode)')
+    study.add_argument('--mass-range', nargs=2, type=float, metavar=('LOW', 'HIGH'),
+                       help='true mass scale uniform in [LOW, HIGH] (without a spec: 0.6 1.8)')
+    study.add_argument('--scenario', metavar='paper|nominal|FILE.yaml',
+                       help='base scenario (default: paper)')
+    study.add_argument('--set', type=_setting, action='append', default=[], metavar='KEY=VALUE',
+                       help='fix a scenario key in every sample (repeatable)')
+    study.add_argument('--duration', type=float, metavar='S', help='run length [s]')
+    study.add_argument('--error-threshold', type=float, metavar='E',
+                       help='rms error bound of the robustness margin (default: 0.05)')
+    study.add_argument('--chunk', type=int, metavar='N', help='samples per batch-engine task')
+    study.add_argument('--workers', type=int, metavar='N',
+                       help='LocalCluster worker processes (default: one per CPU)')
+    study.add_argument('--scheduler', metavar='tcp://HOST:PORT',
+                       help='run on this Dask scheduler instead of a LocalCluster')
+
+
 def _scenario_overrides(args) -> dict:
-    return {} if args.duration is None else {'duration': args.duration}
+    """Return the nested scenario overrides of ``--set`` and ``--duration`` (which wins)."""
+    settings = list(getattr(args, 'set', []))
+    if args.duration is not None:
+        settings.append(('duration', args.duration))
+    return settings_overrides(settings)
 
 
 def _writable_out(out: Path | None) -> None:
@@ -367,6 +427,89 @@ def _sweep(args) -> int:
     return 0
 
 
+def _study_data(args) -> dict:
+    """Return the study spec mapping: the spec file's, the flags over it."""
+    from .study import read_spec
+
+    data = read_spec(args.spec) if args.spec is not None else {}
+    for field in ('samples', 'seed', 'controllers', 'scenario', 'error_threshold', 'chunk'):
+        if getattr(args, field) is not None:
+            data[field] = getattr(args, field)
+    if args.controllers == ['all']:
+        data['controllers'] = 'all'
+    settings = dict(data.get('set') or {})
+    settings.update(args.set)
+    if args.duration is not None:
+        settings['duration'] = args.duration
+    data['set'] = settings
+    mass_range = args.mass_range or (None if args.spec is not None else [0.6, 1.8])
+    if mass_range is not None:
+        data['distributions'] = dict(data.get('distributions') or {})
+        data['distributions']['true_mass_scale'] = {'uniform': list(mass_range)}
+    return data
+
+
+def _study(args) -> int:
+    import json
+    import time
+
+    from . import study_report
+    from .study_cluster import estimate, Interrupted, Progress, run_study, study_client
+    from .study_cluster import worker_count
+    from .study import make_spec
+
+    spec = make_spec(_study_data(args), args.spec)
+    if args.scheduler is not None and args.workers is not None:
+        raise ValueError('--workers applies to the embedded LocalCluster, not to --scheduler')
+    if args.workers is not None:
+        if args.workers < 1:
+            raise ValueError(f'--workers must be positive, got {args.workers}')
+        budget.check_workers(args.workers)
+    _writable_out(args.out)
+    for name in (*study_report.RESULT_FILES, study_report.PARTIAL_FILE):
+        (args.out / name).unlink(missing_ok=True)  # nothing of an earlier study looks like this
+    tasks = spec.tasks()
+    with study_client(args.scheduler, args.workers) as client:
+        workers = worker_count(client)
+        print(estimate(spec, tasks, workers).text(spec), file=sys.stderr, flush=True)
+        started = time.perf_counter()
+        try:
+            rows = run_study(spec, tasks, client, Progress(spec.runs))
+        except Interrupted as interrupted:
+            if interrupted.rows:
+                study_report.write_table(interrupted.rows, args.out / study_report.PARTIAL_FILE)
+            print(f'study interrupted: {len(interrupted.rows)} of {interrupted.total} runs '
+                  f'done, in {args.out / study_report.PARTIAL_FILE} (no study table, figures '
+                  'or study.md)', file=sys.stderr)
+            raise
+    wall = time.perf_counter() - started
+    for suffix in ('parquet', 'csv'):
+        study_report.write_table(rows, args.out / f'study.{suffix}')
+    (args.out / 'spec.json').write_text(json.dumps(_spec_record(spec), indent=1) + '\n')
+    figures = study_report.study_figures(spec, rows, args.out)
+    run_text = (f'{len(rows)} runs ({spec.samples} samples x {len(spec.controllers)} '
+                f'controllers) on {workers} Dask worker{"s" * (workers != 1)} in {wall:.1f} s '
+                f'({len(rows) / wall:.3g} runs/s).')
+    study_report.write_study_md(args.out, spec, rows, figures, run_text)
+    print(run_text)
+    print('\n'.join(study_report.statements(spec, study_report.summary(spec, rows), rows)))
+    print(f'repeat a row: {rows[0]["command"]}')
+    print(f'wrote {args.out}/study.parquet, study.csv, study.md and {len(figures)} figures')
+    return 0
+
+
+def _spec_record(spec) -> dict:
+    """Return the resolved spec as JSON-ready data (spec.json beside the table)."""
+    return {
+        'name': spec.name, 'scenario': spec.scenario, 'samples': spec.samples,
+        'seed': spec.seed, 'set': dict(spec.fixed), 'chunk': spec.chunk,
+        'error_threshold': spec.error_threshold,
+        'distributions': {d.column: {d.kind: list(d.arguments)} for d in spec.distributions},
+        'controllers': [{'label': c.label, 'controller': c.name, **c.params}
+                        for c in spec.controllers],
+    }
+
+
 COMMANDS = {
     'run': _run,
     'paper': _paper,
@@ -374,6 +517,7 @@ COMMANDS = {
     'replay': _replay,
     'reindex': _reindex,
     'sweep': _sweep,
+    'study': _study,
 }
 
 

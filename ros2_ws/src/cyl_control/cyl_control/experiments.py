@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 import json
 from pathlib import Path
 
-from cyl_sim.scenario import load_scenario
+from cyl_sim.scenario import build_scenario, load_scenario, merge_config
 
 from .controllers import make_controller
 from .engine import run_offline
@@ -32,11 +32,12 @@ class RunSpec:
         """
         Build (scenario, controller) for this run.
 
-        ``scenario_overrides`` (e.g. a duration) patch the scenario.
+        ``scenario_overrides``, a partial nested mapping (a duration, ``cyl run --set``'s keys),
+        are merged key by key over the scenario.
         """
         scenario = load_scenario(self.scenario)
         if scenario_overrides:
-            scenario = load_scenario(scenario.config | scenario_overrides)
+            scenario = build_scenario(merge_config(scenario.config, scenario_overrides))
         return scenario, make_controller(self.controller, scenario, **self.overrides)
 
     def describe(self, controller, scenario) -> dict:

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import copy
 from dataclasses import dataclass
+import json
 from pathlib import Path
 
 from cyl_msgs_util import bounded_yaml
@@ -130,6 +131,55 @@ def merge_config(config: dict, overrides: dict) -> dict:
     merged = _merge_checked(config, overrides)
     _check_trajectory(merged['trajectory'])
     return merged
+
+
+def scenario_key(key: str):
+    """
+    Return the schema entry (a ``ParameterSpec``) of the dotted scenario key ``key``.
+
+    ``key`` names a value of a scenario file (``true_mass_scale``,
+    ``disturbances.external.amplitude``); anything else raises ScenarioError listing the keys.
+    """
+    if key == 'scenario' or key not in SCENARIO_PARAMETERS.names:
+        allowed = ', '.join(name for name in SCENARIO_PARAMETERS.names if name != 'scenario')
+        raise ScenarioError(f"unknown scenario key '{key}'; allowed: {allowed}")
+    return SCENARIO_PARAMETERS[key]
+
+
+def parse_setting(text: str) -> tuple:
+    """
+    Return (key, value) of ``KEY=VALUE``: a dotted scenario key and a YAML value.
+
+    Numbers in any Python spelling (``1e-05`` too, which YAML 1.1 reads as text) and lists
+    (``[1.0, 0.5, 0.5]``) are numbers; the key is checked by ``settings_overrides``.
+    """
+    key, sep, value = text.partition('=')
+    if not sep or not key.strip():
+        raise ScenarioError(f'expected KEY=VALUE (a dotted scenario key), got {text!r}')
+    try:
+        return key.strip(), json.loads(value)
+    except ValueError:
+        return key.strip(), yaml.safe_load(value)
+
+
+def settings_overrides(settings) -> dict:
+    """
+    Return the nested override mapping of (dotted key, value) pairs, each checked by the schema.
+
+    ``[('disturbances.external.amplitude', [1, 2, 3])]`` gives
+    ``{'disturbances': {'external': {'amplitude': [1, 2, 3]}}}``; a later pair of the same key
+    wins. Merge it with ``merge_config``, which checks the mapping as a whole.
+    """
+    tree = {}
+    for key, value in settings:
+        scenario_key(key)
+        checked_value(key, value)
+        *parents, leaf = key.split('.')
+        node = tree
+        for name in parents:
+            node = node.setdefault(name, {})
+        node[leaf] = value
+    return tree
 
 
 def _check_trajectory(config) -> None:

@@ -1,0 +1,177 @@
+"""
+A study's tasks on Dask: an embedded ``distributed.LocalCluster`` or an existing scheduler.
+
+``study_client(scheduler, workers)`` gives a ``distributed.Client``: of a LocalCluster of
+``workers`` processes (default: one per CPU, one thread each) started here and closed on leaving,
+however it is left (Ctrl-C too), or of the scheduler at ``tcp://HOST:PORT``. ``run_study`` submits
+``study.run_task`` per task and gathers the rows as they come; ``estimate`` times a few ticks of
+every controller here before the study starts, for the announcement of its time and memory.
+"""
+
+from __future__ import annotations
+
+import contextlib
+from dataclasses import dataclass
+import logging
+import os
+import sys
+import time
+import uuid
+
+from cyl_sim.scenario import build_scenario, merge_config
+
+from . import batch, budget
+from .controllers import make_controller
+from .engine import run_offline
+from .study import ordered_rows, run_task
+
+#: ticks timed per controller for the estimate (and the batch engine's chunk)
+CALIBRATION_TICKS = 100
+#: a table row kept by the client, generously [bytes]
+ROW_BYTES = 4000
+#: a Dask worker process before its first task [bytes] (resident size measured: ~110 MB)
+WORKER_BYTES = 150 << 20
+
+
+@contextlib.contextmanager
+def study_client(scheduler: str | None = None, workers: int | None = None):
+    """Yield a ``distributed.Client`` of ``scheduler``, or of a LocalCluster of ``workers``."""
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        client = Client(scheduler, timeout='30s')
+        try:
+            yield client
+        finally:
+            client.close()
+        return
+    cluster = LocalCluster(
+        n_workers=workers or os.cpu_count() or 1,
+        threads_per_worker=1,
+        processes=True,
+        dashboard_address=None,
+        silence_logs=logging.ERROR,
+    )
+    try:
+        with Client(cluster) as client:
+            yield client
+    finally:
+        cluster.close()
+
+
+def worker_count(client) -> int:
+    """Return the number of workers (at least one) the scheduler of ``client`` has now."""
+    return max(1, len(client.scheduler_info()['workers']))
+
+
+@dataclass(frozen=True)
+class Estimate:
+    """What a study needs: wall time on some workers and peak memory."""
+
+    seconds: float  #: on ``workers`` workers, tasks spread evenly
+    memory: float  #: [bytes]: workers at their largest task, the client's table
+    workers: int
+
+    def text(self, spec) -> str:
+        return (f'study {spec.name}: {spec.samples} samples x {len(spec.controllers)} controllers '
+                f'= {spec.runs} runs; about {_duration(self.seconds)} on {self.workers} '
+                f'worker{"s" * (self.workers != 1)} and {self.memory / (1 << 20):.0f} MiB')
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f'{seconds:.0f} s'
+    return f'{seconds / 60:.0f} min' if seconds < 7200 else f'{seconds / 3600:.1f} h'
+
+
+def _seconds_per_tick(spec, entries, engine: str) -> float:
+    """Time ``CALIBRATION_TICKS`` ticks of ``entries`` (a batch chunk of them, or one run each)."""
+    config = merge_config(spec.base_config, {'duration': CALIBRATION_TICKS
+                                             * spec.base_config['control_period']})
+    scenario = build_scenario(config)
+    started = time.perf_counter()
+    if engine == 'batch':
+        instances = [batch.Instance(None, e.name, e.params) for e in entries] * spec.chunk
+        batch.run_batch(scenario, instances)
+    else:
+        for entry in entries:
+            run_offline(scenario, make_controller(entry.name, scenario, **entry.params))
+    return (time.perf_counter() - started) / CALIBRATION_TICKS
+
+
+def estimate(spec, tasks: list, workers: int) -> Estimate:
+    """Return the time and memory ``tasks`` need on ``workers`` workers; checks the budget."""
+    ticks = build_scenario(spec.base_config).num_ticks + 1
+    offline = [t for t in tasks if t.engine == 'offline']
+    batched = [t for t in tasks if t.engine == 'batch']
+    seconds, largest = 0.0, 0
+    for entry in spec.controllers:
+        count = sum(t.controllers[0] == entry for t in offline)
+        if count:
+            seconds += count * ticks * _seconds_per_tick(spec, [entry], 'offline')
+            largest = max(largest, budget.OFFLINE_BYTES_PER_TICK * ticks)
+    if batched:
+        seconds += len(batched) * ticks * _seconds_per_tick(spec, batched[0].controllers, 'batch')
+        largest = max(largest, budget.BATCH_BYTES_PER_INSTANCE * batched[0].runs)
+    memory = workers * (WORKER_BYTES + largest) + ROW_BYTES * spec.runs
+    budget.check(memory, f'study {spec.name} ({spec.runs} runs on {workers} workers)')
+    return Estimate(seconds / min(workers, len(tasks)), memory, workers)
+
+
+class Progress:
+    """A one-line progress bar on stderr (redrawn on a terminal, every 10 % otherwise)."""
+
+    WIDTH = 30
+
+    def __init__(self, total: int, stream=sys.stderr):
+        self.total, self.stream = total, stream
+        self.started, self.reported = time.perf_counter(), -10
+        self.tty = stream.isatty()
+
+    def __call__(self, done: int) -> None:
+        percent = 100 * done // self.total
+        if not self.tty and percent < self.reported + 10 and done < self.total:
+            return
+        self.reported = percent
+        elapsed = time.perf_counter() - self.started
+        left = elapsed * (self.total - done) / done if done else float('nan')
+        bar = '#' * (self.WIDTH * done // self.total)
+        start, end = ('\r', '') if self.tty else ('', '\n')
+        self.stream.write(f'{start}study [{bar:<{self.WIDTH}}] {done}/{self.total} runs, '
+                          f'{elapsed:.0f} s, ~{left:.0f} s left{end}')
+        if self.tty and done == self.total:
+            self.stream.write('\n')
+        self.stream.flush()
+
+
+class Interrupted(KeyboardInterrupt):
+    """A study stopped before its end (Ctrl-C); ``rows`` are those of the tasks finished."""
+
+    def __init__(self, rows: list, total: int):
+        super().__init__(f'{len(rows)} of {total} runs done')
+        self.rows, self.total = rows, total
+
+
+def run_study(spec, tasks: list, client, progress=None) -> list:
+    """
+    Return every row of ``tasks``, run on ``client``'s workers, in ``study.ordered_rows``' order.
+
+    Ctrl-C cancels what is left and raises ``Interrupted`` with the rows finished.
+    """
+    from distributed import as_completed
+
+    token = uuid.uuid4().hex[:12]  # keys of this run only, on a scheduler shared with others
+    futures = [
+        client.submit(run_task, spec.base_config, task, pure=False, key=f'study-{token}-{i}')
+        for i, task in enumerate(tasks)
+    ]
+    rows, total = [], sum(t.runs for t in tasks)
+    try:
+        for future in as_completed(futures):
+            rows += future.result()
+            if progress is not None:
+                progress(len(rows))
+    except KeyboardInterrupt:
+        client.cancel(futures)
+        raise Interrupted(ordered_rows(spec, rows), total) from None
+    return ordered_rows(spec, rows)
