@@ -14,6 +14,8 @@ sides alike. Sections:
   runs;
 - batch: ``cyl_control.batch`` throughput (instances x ticks per wall second) in one process and in
   two, and its deviation from the offline engine on a few instances;
+- study: ``cyl study`` throughput (controller-runs per wall second) on a LocalCluster of one and of
+  two workers, and of one batch-engine task against the same runs one offline run each;
 - pingpong: the rclpy ceiling, a two-node sensor_msgs/JointState round trip in one process;
 - graph: the lockstep graph composed in one process without and with the recorder, and as one
   process per node (``ros2 run``), each on its own ROS_DOMAIN_ID, discovery on localhost;
@@ -47,7 +49,8 @@ BENCH = Path(__file__).resolve().parent
 ROOT = BENCH.parent
 VENV_BIN = Path(sys.executable).parent
 SECTIONS = (
-    'offline', 'latency', 'batch', 'pingpong', 'refusal', 'graph', 'multiprocess', 'recorder'
+    'offline', 'latency', 'batch', 'study', 'pingpong', 'refusal', 'graph', 'multiprocess',
+    'recorder',
 )
 
 #: key (dotted for a nested figure) -> (comparison, target)
@@ -60,6 +63,7 @@ TARGETS = {
     'offline_rtf': ('>=', 50.0),
     'batch_plant_steps_per_s': ('>=', 5e6),
     'latency_us.fopid.p99': ('<=', 100.0),
+    'study_speedup_2_workers': ('>=', 1.6),
 }
 
 #: what each key measures, for results.md
@@ -88,6 +92,14 @@ DESCRIPTIONS = {
                            'sub-steps) [rad, m]',
     'batch_plant_steps_per_s': 'batch engine, instances x ticks per wall s (best of 1 and 2 '
                                'processes)',
+    'study_runs_per_s_1_worker': '`cyl study` on a LocalCluster of 1 worker: controller-runs per '
+                                 'wall s (every controller, cluster started before)',
+    'study_runs_per_s_2_workers': 'the same study on 2 workers: controller-runs per wall s',
+    'study_speedup_2_workers': 'study_runs_per_s_2_workers / study_runs_per_s_1_worker',
+    'study_batch_task_runs_per_s': 'one batch-engine task of the study (its chunk of samples x '
+                                   'robust in every mode and PID), in process: runs per wall s',
+    'study_offline_task_runs_per_s': 'the same runs as one offline run each, in process: runs '
+                                     'per wall s',
 }
 
 
@@ -364,6 +376,60 @@ def bench_batch(args, results, samples):
         'one_process': throughput[1],
         'two_processes': throughput[2],
     }
+
+
+def bench_study(args, results, samples):
+    from cyl_control.study import make_spec, run_task, Task
+    from cyl_control.study_cluster import run_study, study_client
+
+    data = {
+        'name': 'bench',
+        'samples': args.study_samples,
+        'chunk': args.study_samples // 4,
+        'set': {'duration': args.batch_duration},
+        'distributions': {'true_mass_scale': {'uniform': [0.6, 1.8]}},
+    }
+    spec = make_spec(data)
+    tasks = spec.tasks()
+    warm = make_spec(data | {'samples': 2, 'set': {'duration': 0.01}, 'batch_min': 1})
+    throughput = {1: [], 2: []}
+    for workers in (1, 2):
+        with study_client(workers=workers) as client:
+            run_study(warm, warm.tasks(), client)  # the workers' imports, first calls
+            for r in range(args.repeats):
+                started = time.perf_counter()
+                rows = run_study(spec, tasks, client)
+                throughput[workers].append(len(rows) / (time.perf_counter() - started))
+                say(f'study {r + 1}/{args.repeats}, {workers} worker(s): {len(rows)} runs of '
+                    f'{args.batch_duration:g} s, {throughput[workers][-1]:.3g} runs/s')
+    batch_task = next(t for t in tasks if t.engine == 'batch')
+    alone = [Task('offline', (sample,), (entry,))
+             for sample in batch_task.samples for entry in batch_task.controllers]
+    in_task = {'batch': [], 'offline': []}
+    for r in range(args.repeats):
+        for engine, work in (('batch', [batch_task]), ('offline', alone)):
+            started = time.perf_counter()
+            for task in work:
+                run_task(spec.base_config, task)
+            in_task[engine].append(batch_task.runs / (time.perf_counter() - started))
+        say(f'study task {r + 1}/{args.repeats}: {batch_task.runs} runs, batch engine '
+            f'{in_task["batch"][-1]:.3g} runs/s, offline {in_task["offline"][-1]:.3g} runs/s')
+    one, two = median(throughput[1]), median(throughput[2])
+    results['study_runs_per_s_1_worker'] = one
+    results['study_runs_per_s_2_workers'] = two
+    results['study_speedup_2_workers'] = two / one
+    results['study_batch_task_runs_per_s'] = median(in_task['batch'])
+    results['study_offline_task_runs_per_s'] = median(in_task['offline'])
+    results['details']['study'] = {
+        'spec': data,
+        'controllers': [c.label for c in spec.controllers],
+        'tasks': {engine: sum(t.engine == engine for t in tasks)
+                  for engine in ('batch', 'offline')},
+        'runs': spec.runs,
+        'batch_task_runs': batch_task.runs,
+    }
+    samples['study_runs_per_s'] = {'1_worker': throughput[1], '2_workers': throughput[2]}
+    samples['study_task_runs_per_s'] = in_task
 
 
 # ------------------------------------------------------------------------------------------------
@@ -1061,6 +1127,7 @@ def main(argv=None) -> int:
     args.duration = 2.0 if args.quick else None
     args.batch_duration = 0.2 if args.quick else 1.0
     args.batch_size = 4096 if args.quick else 16384
+    args.study_samples = 32 if args.quick else 128
     args.roundtrips = 1000 if args.quick else 5000
     args.recorder_messages = 2000 if args.quick else 10001
     if args.quick:
@@ -1078,6 +1145,7 @@ def main(argv=None) -> int:
         'offline': lambda: bench_offline(args, results, samples),
         'latency': lambda: bench_latency(args, results, samples),
         'batch': lambda: bench_batch(args, results, samples),
+        'study': lambda: bench_study(args, results, samples),
         'pingpong': lambda: bench_pingpong(args, results, samples, domains),
         'refusal': lambda: bench_refusal(args, results, samples, domains),
         'graph': lambda: bench_graph(args, results, samples, domains),

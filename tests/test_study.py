@@ -18,7 +18,9 @@ import time
 
 from cyl_control import cli
 from cyl_control.controllers import CONTROLLERS
-from cyl_control.study import make_spec, METRIC_COLUMNS, ordered_rows, run_task, StudyError
+from cyl_control.study import (
+    make_spec, METRIC_COLUMNS, ordered_rows, read_spec, run_task, StudyError
+)
 from cyl_control.study_report import read_table, statements, summary
 from cyl_sim.scenario import load_scenario, parse_setting, ScenarioError, settings_overrides
 import numpy as np
@@ -264,7 +266,7 @@ def test_ctrl_c_stops_the_workers_and_presents_no_table(tmp_path):
     with open(log, 'w') as stream:
         process = subprocess.Popen([str(VENV_BIN / 'cyl'), 'study', str(spec_path), '--out',
                                     str(out), '--workers', '2'], stdout=stream,
-                                   stderr=subprocess.STDOUT)
+                                   stderr=subprocess.STDOUT, start_new_session=True)
     try:
         deadline = time.monotonic() + 120
         while 'study [' not in log.read_text() and time.monotonic() < deadline:
@@ -272,16 +274,24 @@ def test_ctrl_c_stops_the_workers_and_presents_no_table(tmp_path):
         assert 'study [' in log.read_text(), log.read_text()
         children = psutil.Process(process.pid).children(recursive=True)
         assert len(children) >= 2  # the worker processes
-        process.send_signal(signal.SIGINT)
+        os.killpg(process.pid, signal.SIGINT)  # a terminal's Ctrl-C: the whole process group
         assert process.wait(timeout=60) == 130, log.read_text()
     finally:
         if process.poll() is None:
-            process.kill()
+            os.killpg(process.pid, signal.SIGKILL)
             process.wait()
-    gone, alive = psutil.wait_procs(children, timeout=30)
+    _, alive = psutil.wait_procs(children, timeout=30)
     assert not alive, alive
     assert 'study interrupted' in log.read_text()
+    assert 'Traceback' not in log.read_text()  # the workers leave Ctrl-C to the client
     assert not (out / 'study.md').exists() and not (out / 'study.parquet').exists()
     if (out / 'partial.csv').exists():
         partial = read_table(out / 'partial.csv')
         assert 0 < len(partial) < 400
+
+
+@pytest.mark.parametrize('path', sorted((Path(__file__).parents[1] / 'examples' / 'studies')
+                                        .glob('*.yaml')), ids=lambda path: path.stem)
+def test_the_example_specs_are_valid(path):
+    spec = make_spec(read_spec(path), path)
+    assert spec.samples > 1 and spec.distributions and spec.tasks()

@@ -66,6 +66,9 @@ DEFAULT_CHUNK = 128  #: samples per batch-engine task
 #: fewest runs the batch engine integrates together: its tick costs 2-4 ms whatever the batch
 #: size up to a few hundred instances, an offline run's tick 30-60 us (robust, PID; 2-core machine)
 DEFAULT_BATCH_MIN = 96
+#: samples of an offline task (one controller, one run per sample): tasks of 0.1 s or more, so
+#: that Dask's few ms per task stay small against them
+OFFLINE_SAMPLES = 4
 _INDEXED = re.compile(r'^(?P<key>[^\[\]]+)\[(?P<index>\d+)\]$')
 
 
@@ -172,7 +175,8 @@ class StudySpec:
 
         Batch-engine tasks: up to ``chunk`` samples of one scenario but for the true mass scale,
         under every batchable controller, when that group makes at least ``batch_min`` runs;
-        offline tasks: one (sample, controller) pair each, every other pair.
+        offline tasks: one controller on up to ``OFFLINE_SAMPLES`` samples, one run per pair,
+        every other pair.
         """
         samples = [self.draw(i) for i in range(self.samples)]
         batched = tuple(c for c in self.controllers if c.batchable) if self.uses_batch else ()
@@ -193,11 +197,10 @@ class StudySpec:
             tasks += [Task('batch', tuple(members[i:i + self.chunk]), batched)
                       for i in range(0, len(members), self.chunk)]
         alone.sort(key=lambda sample: sample.index)
-        tasks += [
-            Task('offline', (sample,), (entry,))
-            for entry in self.controllers
-            for sample in (alone if entry in batched else samples)
-        ]
+        for entry in self.controllers:
+            mine = alone if entry in batched else samples
+            tasks += [Task('offline', tuple(mine[i:i + OFFLINE_SAMPLES]), (entry,))
+                      for i in range(0, len(mine), OFFLINE_SAMPLES)]
         return tasks
 
     def command(self, sample: Sample, entry: ControllerEntry) -> str:

@@ -3,7 +3,9 @@ A study's tasks on Dask: an embedded ``distributed.LocalCluster`` or an existing
 
 ``study_client(scheduler, workers)`` gives a ``distributed.Client``: of a LocalCluster of
 ``workers`` processes (default: one per CPU, one thread each) started here and closed on leaving,
-however it is left (Ctrl-C too), or of the scheduler at ``tcp://HOST:PORT``. ``run_study`` submits
+however it is left, or of the scheduler at ``tcp://HOST:PORT``. The LocalCluster's workers ignore
+SIGINT (``dask_setup``, their preload): a terminal's Ctrl-C reaches the whole process group, and
+the client alone answers it, by cancelling the tasks and closing the cluster. ``run_study`` submits
 ``study.run_task`` per task and gathers the rows as they come; ``estimate`` times a few ticks of
 every controller here before the study starts, for the announcement of its time and memory.
 """
@@ -14,6 +16,7 @@ import contextlib
 from dataclasses import dataclass
 import logging
 import os
+import signal
 import sys
 import time
 import uuid
@@ -31,6 +34,11 @@ CALIBRATION_TICKS = 100
 ROW_BYTES = 4000
 #: a Dask worker process before its first task [bytes] (resident size measured: ~110 MB)
 WORKER_BYTES = 150 << 20
+
+
+def dask_setup(worker) -> None:
+    """Ignore SIGINT in a LocalCluster worker process (Dask's preload hook, called at start)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 @contextlib.contextmanager
@@ -51,6 +59,7 @@ def study_client(scheduler: str | None = None, workers: int | None = None):
         processes=True,
         dashboard_address=None,
         silence_logs=logging.ERROR,
+        preload=[__name__],  # dask_setup
     )
     try:
         with Client(cluster) as client:
@@ -106,7 +115,7 @@ def estimate(spec, tasks: list, workers: int) -> Estimate:
     batched = [t for t in tasks if t.engine == 'batch']
     seconds, largest = 0.0, 0
     for entry in spec.controllers:
-        count = sum(t.controllers[0] == entry for t in offline)
+        count = sum(len(t.samples) for t in offline if t.controllers[0] == entry)
         if count:
             seconds += count * ticks * _seconds_per_tick(spec, [entry], 'offline')
             largest = max(largest, budget.OFFLINE_BYTES_PER_TICK * ticks)
