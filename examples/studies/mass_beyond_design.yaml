@@ -11,4 +11,4 @@ set:
 distributions:
   true_mass_scale: {uniform: [0.6, 1.8]}
 controllers: all
-error_threshold: 0.05     # rms ||e|| [rad, m] of the robustness margin
+error_threshold: 0.035    # rms ||e|| [rad, m] of the robustness margin

@@ -29,7 +29,7 @@ from .engine import run_offline
 from .study import ordered_rows, run_task
 
 #: ticks timed per controller for the estimate (and the batch engine's chunk)
-CALIBRATION_TICKS = 100
+CALIBRATION_TICKS = 200
 #: a table row kept by the client, generously [bytes]
 ROW_BYTES = 4000
 #: a Dask worker process before its first task [bytes] (resident size measured: ~110 MB)
@@ -98,14 +98,17 @@ def _seconds_per_tick(spec, entries, engine: str) -> float:
     config = merge_config(spec.base_config, {'duration': CALIBRATION_TICKS
                                              * spec.base_config['control_period']})
     scenario = build_scenario(config)
-    started = time.perf_counter()
-    if engine == 'batch':
-        instances = [batch.Instance(None, e.name, e.params) for e in entries] * spec.chunk
-        batch.run_batch(scenario, instances)
-    else:
-        for entry in entries:
-            run_offline(scenario, make_controller(entry.name, scenario, **entry.params))
-    return (time.perf_counter() - started) / CALIBRATION_TICKS
+    seconds = []
+    for _ in range(2):  # the second, without the first calls' set-up
+        started = time.perf_counter()
+        if engine == 'batch':
+            instances = [batch.Instance(None, e.name, e.params) for e in entries] * spec.chunk
+            batch.run_batch(scenario, instances)
+        else:
+            for entry in entries:
+                run_offline(scenario, make_controller(entry.name, scenario, **entry.params))
+        seconds.append(time.perf_counter() - started)
+    return seconds[-1] / CALIBRATION_TICKS
 
 
 def estimate(spec, tasks: list, workers: int) -> Estimate:

@@ -14,6 +14,7 @@ import math
 from pathlib import Path
 
 from matplotlib.figure import Figure
+from matplotlib.ticker import FormatStrFormatter, LogLocator
 import numpy as np
 
 from .report import _figure, _number, _save, _table, TORQUE_LABELS
@@ -25,6 +26,10 @@ RESULT_FILES = ('study.parquet', 'study.csv', 'study.md', 'spec.json', 'fig_rms_
 PARTIAL_FILE = 'partial.csv'
 MASS_KEY = 'true_mass_scale'
 ERROR_LABEL = r'rms $\|e\|$ [rad, m]'
+#: per controller, in spec order (cycled): markers and line styles that tell overlapping ones apart
+MARKERS = ('o', 'x', '+', 's', '^', 'v', 'D', '*')
+LINE_STYLES = ('-', '--', ':', '-.')
+LABEL_ROOM = 0.55  #: extra height under the axes for rotated controller labels [in]
 
 
 def _cell(value):
@@ -114,18 +119,30 @@ def _ranked(stats: dict, key: str) -> list:
     return sorted(stats, key=lambda label: (-np.nan_to_num(stats[label][key], nan=-1), label))
 
 
+def _leaders(stats: dict, key: str) -> list:
+    """Return the labels that share the largest ``key`` (a margin)."""
+    ranked = _ranked(stats, key)
+    return [label for label in ranked if stats[label][key] == stats[ranked[0]][key]]
+
+
+def _names(labels: list) -> str:
+    return ', '.join(labels[:-1]) + ' and ' + labels[-1] if len(labels) > 1 else labels[0]
+
+
 def _most_robust(spec, stats: dict) -> str:
     threshold = _number(spec.error_threshold)
-    ranked = _ranked(stats, 'margin')
-    best = stats[ranked[0]]['margin']
+    top = _leaders(stats, 'margin')
+    best = stats[top[0]]['margin']
     if not best > 0:
         return (f'No controller keeps rms ‖e‖ ≤ {threshold} in any sample: the threshold is '
                 "below every ok run's error.")
-    top = [label for label in ranked if stats[label]['margin'] == best]
-    rest = [label for label in ranked if label not in top]
-    text = (f'Most robust: {" and ".join(top)} keep{"s" * (len(top) == 1)} rms ‖e‖ ≤ '
+    text = (f'Most robust: {_names(top)} keep{"s" * (len(top) == 1)} rms ‖e‖ ≤ '
             f'{threshold} in {_percent(best)} of the samples')
-    return text + (f' (next: {rest[0]}, {_percent(stats[rest[0]]["margin"])}).' if rest else '.')
+    rest = {label: s for label, s in stats.items() if label not in top}
+    if not rest:
+        return text + '.'
+    following = _leaders(rest, 'margin')
+    return text + f' (next: {_names(following)}, {_percent(rest[following[0]]["margin"])}).'
 
 
 def _medians(stats: dict) -> list:
@@ -144,10 +161,10 @@ def _beyond_bound(spec, stats: dict) -> str:
     outside = max(s['outside'] for s in stats.values())
     if not outside:
         return f'Every sample lies within the design bound [{low:g}, {high:g}].'
-    best = _ranked(stats, 'margin_outside')[0]
-    margin = _percent(stats[best]['margin_outside'])
+    best = _leaders(stats, 'margin_outside')
+    margin = _percent(stats[best[0]]['margin_outside'])
     text = (f'Beyond the design bound (true mass scale outside [{low:g}, {high:g}], {outside} '
-            f'samples) {best} keeps the largest margin ({margin})')
+            f'samples) {_names(best)} keep{"s" * (len(best) == 1)} the largest margin ({margin})')
     drops = {label: s['margin_inside'] - s['margin_outside'] for label, s in stats.items()}
     drops = {label: drop for label, drop in drops.items() if drop > 0}
     if drops:
@@ -161,11 +178,12 @@ def _robust_against_baselines(stats: dict) -> list:
     baselines = {label: s for label, s in stats.items() if s['name'] != 'robust'}
     if not robust or not baselines:
         return []
-    mode, rival = _ranked(robust, 'margin')[0], _ranked(baselines, 'margin')[0]
-    holds = stats[mode]['margin'] > stats[rival]['margin']
-    return [f'The robust law is more robust than every baseline: its best, {mode}, '
-            f'{_percent(stats[mode]["margin"])} against {rival}, '
-            f'{_percent(stats[rival]["margin"])}: {"holds" if holds else "does not hold"}.']
+    modes, rivals = _leaders(robust, 'margin'), _leaders(baselines, 'margin')
+    holds = stats[modes[0]]['margin'] > stats[rivals[0]]['margin']
+    return [f'The robust law is more robust than every baseline: its best ({_names(modes)}) '
+            f'{_percent(stats[modes[0]]["margin"])} against the best of the baselines '
+            f'({_names(rivals)}) {_percent(stats[rivals[0]]["margin"])}: '
+            f'{"holds" if holds else "does not hold"}.']
 
 
 def _failures(stats: dict, rows: list) -> str:
@@ -202,6 +220,15 @@ def _ok_values(spec, rows, column) -> list:
             for e in spec.controllers]
 
 
+def _room_for_labels(figure: Figure) -> None:
+    """Grow ``figure`` by ``LABEL_ROOM`` below its axes, keeping their size."""
+    height, params = figure.get_figheight(), figure.subplotpars
+    bottom, top = params.bottom * height + LABEL_ROOM, (1 - params.top) * height
+    figure.set_figheight(height + LABEL_ROOM)
+    figure.subplots_adjust(bottom=bottom / (height + LABEL_ROOM),
+                           top=1 - top / (height + LABEL_ROOM))
+
+
 def _boxes(axes, spec, values, ylabel: str, log: bool) -> None:
     labels = [e.label for e in spec.controllers]
     shown = [v if v else [math.nan] for v in values]
@@ -209,7 +236,8 @@ def _boxes(axes, spec, values, ylabel: str, log: bool) -> None:
     axes.set_ylabel(ylabel)
     if log and any(values):
         axes.set_yscale('log')
-    axes.tick_params(axis='x', labelrotation=30)
+    for text in axes.get_xticklabels():
+        text.set(rotation=30, ha='right', rotation_mode='anchor')
     axes.grid(True, axis='y', alpha=0.3)
 
 
@@ -217,6 +245,7 @@ def error_figure(spec, rows) -> Figure:
     """Return the distribution of rms ‖e‖ per controller (box plots, ok runs)."""
     figure, axes = _figure(1, 1, f'{spec.name}: rms tracking error per controller', 3.0)
     _boxes(axes[0, 0], spec, _ok_values(spec, rows, 'rms_error'), ERROR_LABEL, log=True)
+    _room_for_labels(figure)
     return figure
 
 
@@ -225,7 +254,8 @@ def torque_figure(spec, rows) -> Figure:
     figure, axes = _figure(1, 3, f'{spec.name}: peak torque per controller', 3.0)
     for j, label in enumerate(TORQUE_LABELS):
         _boxes(axes[0, j], spec, _ok_values(spec, rows, f'peak_torque_{j + 1}'),
-               f'peak |{label.split(" ")[0]}| {label.split(" ")[1]}', log=False)
+               f'peak {label}', log=False)
+    _room_for_labels(figure)
     return figure
 
 
@@ -235,10 +265,10 @@ def mass_figure(spec, rows) -> Figure:
     ax = axes[0, 0]
     low, high = design_bound(spec)
     ax.axvspan(low, high, color='0.9', label=f'design bound [{low:g}, {high:g}]')
-    for entry in spec.controllers:
+    for i, entry in enumerate(spec.controllers):
         mine = [r for r in rows if r['controller'] == entry.label and r['status'] == 'ok']
-        ax.plot(_mass_scales(spec, mine), [r['rms_error'] for r in mine], '.', label=entry.label,
-                alpha=0.7)
+        ax.plot(_mass_scales(spec, mine), [r['rms_error'] for r in mine], ls='none',
+                marker=MARKERS[i % len(MARKERS)], ms=4, mfc='none', label=entry.label, alpha=0.8)
     ax.axhline(spec.error_threshold, color='k', ls=':', lw=1, label='error threshold')
     ax.set_xlabel('true mass scale (J13, m2, m3 / nominal)')
     ax.set_ylabel(ERROR_LABEL)
@@ -255,10 +285,14 @@ def margin_figure(spec, rows) -> Figure:
     ok = [r['rms_error'] for r in rows if r['status'] == 'ok']
     if ok:
         grid = np.geomspace(min(ok) / 1.5, max(ok) * 1.5, 200)
-        for entry in spec.controllers:
+        for i, entry in enumerate(spec.controllers):
             mine = [r for r in rows if r['controller'] == entry.label]
-            ax.plot(grid, [_margin(mine, t) for t in grid], label=entry.label)
+            ax.plot(grid, [_margin(mine, t) for t in grid], label=entry.label,
+                    ls=LINE_STYLES[i % len(LINE_STYLES)])
         ax.set_xscale('log')
+        ax.xaxis.set_minor_locator(LogLocator(subs=(2.0, 3.0, 5.0)))
+        for axis_formatter in (ax.xaxis.set_major_formatter, ax.xaxis.set_minor_formatter):
+            axis_formatter(FormatStrFormatter('%g'))
     ax.axvline(spec.error_threshold, color='k', ls=':', lw=1,
                label=f'threshold {_number(spec.error_threshold)}')
     ax.set_xlabel(f'threshold on {ERROR_LABEL}')
