@@ -1127,7 +1127,7 @@ def main(argv=None) -> int:
     args.duration = 2.0 if args.quick else None
     args.batch_duration = 0.2 if args.quick else 1.0
     args.batch_size = 4096 if args.quick else 16384
-    args.study_samples = 32 if args.quick else 128
+    args.study_samples = 32 if args.quick else 64
     args.roundtrips = 1000 if args.quick else 5000
     args.recorder_messages = 2000 if args.quick else 10001
     if args.quick:

@@ -167,6 +167,22 @@ def test_set_is_a_dotted_scenario_key_checked_by_the_schema(tmp_path):
         settings_overrides([parse_setting('true_mass_scale=-2')])
 
 
+@pytest.mark.parametrize('flags, variable, message', [
+    (['--time-limit', '0.001'], None, 'above --time-limit 0.001 s'),
+    ([], '1M', 'above the budget of 1 MiB'),
+])
+def test_a_study_over_its_time_or_memory_is_refused_before_it_starts(
+        flags, variable, message, tmp_path, monkeypatch, capsys):
+    if variable is not None:
+        monkeypatch.setenv('CYL_MEMORY_BUDGET', variable)
+    argv = ['study', '--samples', '3', '--duration', '0.2', '--controllers', 'pid', '--out',
+            str(tmp_path), *flags]
+    assert cli.main(argv) == cli.EXIT_USAGE
+    err = capsys.readouterr().err
+    assert message in err and '3 samples x 1 controllers = 3 runs; about' in err
+    assert not (tmp_path / 'study.csv').exists()
+
+
 def test_study_md_states_what_the_numbers_show(small_spec, small_rows):
     stats = summary(small_spec, small_rows)
     lines = statements(small_spec, stats, small_rows)

@@ -17,6 +17,7 @@ becomes non-finite, the graph stalls) prints one line and exits with status 1.
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 import sys
 import tempfile
@@ -251,6 +252,8 @@ def _add_study(commands) -> None:
                        help='LocalCluster worker processes (default: one per CPU)')
     study.add_argument('--scheduler', metavar='tcp://HOST:PORT',
                        help='run on this Dask scheduler instead of a LocalCluster')
+    study.add_argument('--time-limit', type=float, metavar='S',
+                       help='refuse, before it starts, a study estimated to take longer [s]')
 
 
 def _scenario_overrides(args) -> dict:
@@ -469,9 +472,21 @@ def _study(args) -> int:
     for name in (*study_report.RESULT_FILES, study_report.PARTIAL_FILE):
         (args.out / name).unlink(missing_ok=True)  # nothing of an earlier study looks like this
     tasks = spec.tasks()
+
+    def announce(workers: int) -> None:  # before any task: the time and memory it will take
+        needs = estimate(spec, tasks, workers)
+        print(needs.text(spec), file=sys.stderr, flush=True)
+        budget.check(needs.memory, f'study {spec.name} ({spec.runs} runs on {workers} workers)')
+        if args.time_limit is not None and needs.seconds > args.time_limit:
+            raise ValueError(f'study {spec.name} needs about {needs.seconds:.0f} s, above '
+                             f'--time-limit {args.time_limit:g} s')
+
+    if args.scheduler is None:  # refused before a cluster starts
+        announce(args.workers or os.cpu_count() or 1)
     with study_client(args.scheduler, args.workers) as client:
         workers = worker_count(client)
-        print(estimate(spec, tasks, workers).text(spec), file=sys.stderr, flush=True)
+        if args.scheduler is not None:
+            announce(workers)
         started = time.perf_counter()
         try:
             rows = run_study(spec, tasks, client, Progress(spec.runs))

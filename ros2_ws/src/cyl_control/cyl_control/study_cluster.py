@@ -112,7 +112,7 @@ def _seconds_per_tick(spec, entries, engine: str) -> float:
 
 
 def estimate(spec, tasks: list, workers: int) -> Estimate:
-    """Return the time and memory ``tasks`` need on ``workers`` workers; checks the budget."""
+    """Return the time and memory ``tasks`` need on ``workers`` workers."""
     ticks = build_scenario(spec.base_config).num_ticks + 1
     offline = [t for t in tasks if t.engine == 'offline']
     batched = [t for t in tasks if t.engine == 'batch']
@@ -126,7 +126,6 @@ def estimate(spec, tasks: list, workers: int) -> Estimate:
         seconds += len(batched) * ticks * _seconds_per_tick(spec, batched[0].controllers, 'batch')
         largest = max(largest, budget.BATCH_BYTES_PER_INSTANCE * batched[0].runs)
     memory = workers * (WORKER_BYTES + largest) + ROW_BYTES * spec.runs
-    budget.check(memory, f'study {spec.name} ({spec.runs} runs on {workers} workers)')
     return Estimate(seconds / min(workers, len(tasks)), memory, workers)
 
 
