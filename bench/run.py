@@ -999,6 +999,11 @@ def flat_rows(results: dict) -> list:
         'offline_max_error',
         'solve_ivp_max_error',
         'batch_plant_steps_per_s',
+        'study_runs_per_s_1_worker',
+        'study_runs_per_s_2_workers',
+        'study_speedup_2_workers',
+        'study_batch_task_runs_per_s',
+        'study_offline_task_runs_per_s',
     ]
     for key in order:
         if key in results:

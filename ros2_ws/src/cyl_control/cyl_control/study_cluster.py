@@ -58,7 +58,7 @@ def study_client(scheduler: str | None = None, workers: int | None = None):
         threads_per_worker=1,
         processes=True,
         dashboard_address=None,
-        silence_logs=logging.ERROR,
+        silence_logs=logging.CRITICAL,  # a closing cluster's heartbeats to closed workers
         preload=[__name__],  # dask_setup
     )
     try:
