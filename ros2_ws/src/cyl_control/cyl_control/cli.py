@@ -491,13 +491,14 @@ def _study(args) -> int:
         try:
             rows = run_study(spec, tasks, client, Progress(spec.runs))
         except Interrupted as interrupted:
+            where = 'no run had finished'
             if interrupted.rows:
+                where = f'in {args.out / study_report.PARTIAL_FILE}'
                 study_report.write_table(interrupted.rows, args.out / study_report.PARTIAL_FILE)
             print(f'study interrupted: {len(interrupted.rows)} of {interrupted.total} runs '
-                  f'done, in {args.out / study_report.PARTIAL_FILE} (no study table, figures '
-                  'or study.md)', file=sys.stderr)
+                  f'done, {where} (no study table, figures or study.md)', file=sys.stderr)
             raise
-    wall = time.perf_counter() - started
+        wall = time.perf_counter() - started
     for suffix in ('parquet', 'csv'):
         study_report.write_table(rows, args.out / f'study.{suffix}')
     (args.out / 'spec.json').write_text(json.dumps(_spec_record(spec), indent=1) + '\n')
