@@ -36,6 +36,8 @@ ROSDEP_KEYS = {
     'rosbags': 'python3-rosbags-pip',
     'foxglove': 'python3-foxglove-sdk-pip',
     'zstandard': 'python3-zstandard',
+    'distributed': 'python3-distributed',
+    'pyarrow': 'python3-pyarrow',
 }
 
 
