@@ -150,7 +150,10 @@ def record_the_readme_recipe(tmp_path, wait_for_subscribers: int):
     params.write_text('/**:\n  ros__parameters:\n    duration: 1.0\n')
     args = ['--ros-args', '--params-file', str(params)]
     bag, wait = tmp_path / 'bag', 'wait_for_subscribers'
-    recorder = NodeProcess(tmp_path, 'cyl_msgs_util', 'recorder', *args, '-p', f'output:={bag}')
+    recorder = NodeProcess(
+        tmp_path, 'cyl_msgs_util', 'recorder', *args, '-p', f'output:={bag}',
+        '-p', 'match_timeout:=30.0',
+    )
     others = [
         NodeProcess(tmp_path, 'cyl_control', 'robust_controller', *args),
         NodeProcess(tmp_path, 'cyl_sim', 'trajectory', *args),

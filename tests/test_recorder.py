@@ -713,3 +713,34 @@ def test_a_recorder_of_a_run_leaves_another_run_s_messages_out_and_counts_them(g
                                                                              [topic])]
         assert frames == ['mine'] * 100
         assert stamps(tmp_path / 'bag', topic) == [k * PERIOD_NS for k in range(1, 200, 2)]
+
+
+def test_with_match_timeout_states_are_subscribed_once_commands_and_windows_match(
+        graph, tmp_path):
+    """The recorder takes /joint_states only after /joint_commands and /desired matched it."""
+    from trajectory_msgs.msg import JointTrajectory
+
+    recorder = graph.add(RecorderNode, output=str(tmp_path / 'bag'), match_timeout=60.0)
+    probe = Node('probe', context=graph.context)
+    graph.nodes.append(probe)
+    states = probe.create_publisher(JointState, qos.JOINT_STATES, qos.CONTROL_QOS)
+    graph.spin_until(lambda: recorder.subscriptions_by_topic.keys() >= {
+        qos.JOINT_COMMANDS, qos.DESIRED})
+    for _ in range(50):  # 0.5 s with neither publisher: /joint_states stays unsubscribed
+        graph.executor.spin_once(timeout_sec=0.01)
+    assert qos.JOINT_STATES not in recorder.subscriptions_by_topic
+    probe.create_publisher(JointState, qos.JOINT_COMMANDS, qos.CONTROL_QOS)
+    for _ in range(50):
+        graph.executor.spin_once(timeout_sec=0.01)
+    assert qos.JOINT_STATES not in recorder.subscriptions_by_topic  # /desired still unmatched
+    probe.create_publisher(JointTrajectory, qos.DESIRED, qos.DESIRED_QOS)
+    graph.spin_until(lambda: states.get_subscription_count() == 1)
+    recorder.close()
+
+
+def test_match_timeout_ends_the_wait_with_a_warning(graph, tmp_path):
+    recorder = graph.add(RecorderNode, output=str(tmp_path / 'bag'), match_timeout=0.3)
+    started = time.monotonic()
+    graph.spin_until(lambda: qos.JOINT_STATES in recorder.subscriptions_by_topic)
+    assert time.monotonic() - started >= 0.3
+    recorder.close()

@@ -143,7 +143,7 @@ def record_processes(spec, bag: Path, logs: Path, scenario_overrides=None, timeo
         processes = []
         stack.callback(lambda: [process.stop() for process in reversed(processes)])
         for name, arguments in (
-            ('recorder', ['-p', f'output:={bag}']),
+            ('recorder', ['-p', f'output:={bag}', '-p', f'match_timeout:={DISCOVERY_TIMEOUT}']),
             (executable, []),
             ('trajectory', []),
         ):

@@ -141,9 +141,10 @@ class RecorderNode(Node):
     finalises the bag. A write error (disk full) is logged and ends the node: ``finished``
     completes with ``EXIT_WRITE_ERROR``.
 
-    The workbench topics are subscribed with /joint_states last, so a plant that waits for the
-    recorder among its /joint_states subscribers (``wait_for_subscribers``) starts once the
-    recorder's other subscriptions exist too.
+    The workbench topics are subscribed with /joint_states last; with ``match_timeout`` it waits
+    for a publisher of each other run topic recorded to match first (up to that long, then warns),
+    so a plant that waits for the recorder among its /joint_states subscribers
+    (``wait_for_subscribers``) starts once the recorder can take every command and desired window.
     """
 
     def __init__(self, **node_options):
@@ -192,10 +193,17 @@ class RecorderNode(Node):
         self.create_timer(settings.flush_period / 2, self.flush_due, clock=steady)
         self.diagnostics = Diagnostics(self, self.run_id)
         self.create_timer(STATUS_PERIOD, self.report_status, clock=steady)
-        for topic in sorted(topics, key=lambda topic: topic == qos.JOINT_STATES):
-            if topic in WORKBENCH_TOPICS:
-                type_name, profile = WORKBENCH_TOPICS[topic]
-                self.subscribe(topic, type_name, profile, OfferedQos.from_rclpy(profile))
+        self.subscriptions_by_topic = {}
+        for topic in topics:
+            if topic in WORKBENCH_TOPICS and topic != qos.JOINT_STATES:
+                self.subscribe_workbench(topic)
+        if qos.JOINT_STATES in topics:
+            self.match_started = time.monotonic()
+            self.match_deadline = self.match_started + settings.match_timeout
+            self.match_timer = self.create_timer(
+                DISCOVERY_PERIOD, self.subscribe_states_once_matched, clock=steady
+            )
+            self.subscribe_states_once_matched()
         if self.undiscovered:
             # Wall clock: with use_sim_time, a node timer would not fire before /clock arrives.
             self.discovery_timer = self.create_timer(
@@ -206,6 +214,28 @@ class RecorderNode(Node):
             f'recording {", ".join(topics)} to {self.output} ({settings.compression})'
         )
 
+    def subscribe_workbench(self, topic: str) -> None:
+        """Subscribe to the workbench topic ``topic`` with its QoS."""
+        type_name, profile = WORKBENCH_TOPICS[topic]
+        self.subscribe(topic, type_name, profile, OfferedQos.from_rclpy(profile))
+
+    def subscribe_states_once_matched(self) -> None:
+        """Subscribe to /joint_states once the other run topics have a matched publisher."""
+        unmatched = [
+            topic
+            for topic, subscription in self.subscriptions_by_topic.items()
+            if topic in RUN_TOPICS and subscription.get_publisher_count() == 0
+        ]
+        if unmatched and time.monotonic() < self.match_deadline:
+            return
+        if unmatched and self.match_deadline > self.match_started:
+            self.get_logger().warn(
+                f'no publisher of {", ".join(unmatched)} matched within match_timeout: '
+                f'recording {qos.JOINT_STATES} anyway'
+            )
+        self.match_timer.cancel()
+        self.subscribe_workbench(qos.JOINT_STATES)
+
     def subscribe(
         self, topic: str, type_name: str, profile: QoSProfile, offered: OfferedQos
     ) -> None:
@@ -213,7 +243,7 @@ class RecorderNode(Node):
         msg_type = message_class(type_name)  # first: a type not installed here adds no channel
         self.writer.add_topic(topic, type_name, offered)
         self.counts[topic] = self.dropped[topic] = 0
-        self.create_subscription(
+        self.subscriptions_by_topic[topic] = self.create_subscription(
             msg_type,
             topic,
             functools.partial(self.on_message, topic),

@@ -36,3 +36,13 @@ recorder:
     default_value: [""]
     description: "KEY=VALUE pairs stored in the bag metadata (custom_data)"
     read_only: true
+  match_timeout:
+    type: double
+    default_value: 0.0
+    description: >-
+      wait up to this long [s] for a publisher of each other run topic recorded (/joint_commands,
+      /desired) to match before subscribing to /joint_states, so that a plant waiting for the
+      recorder starts only once the recorder can take every command and window; 0: subscribe at once
+    read_only: true
+    validation:
+      gt_eq<>: [0.0]
