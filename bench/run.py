@@ -124,6 +124,15 @@ def say(text: str) -> None:
     print(f'[{time.monotonic() - _T0:6.1f} s] {text}', file=sys.stderr, flush=True)
 
 
+def wait_or_kill(process: subprocess.Popen, timeout: float = 10.0) -> None:
+    """Wait for ``process`` to end (after a signal); kill it after ``timeout`` s."""
+    try:
+        process.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        process.kill()
+        process.wait()
+
+
 def median(values) -> float:
     return float(statistics.median(values))
 
@@ -570,11 +579,7 @@ def pingpong_across_processes(kind: str, roundtrips: int, domain: int) -> float:
     finally:
         context.try_shutdown()
         pong.send_signal(signal.SIGINT)
-        try:
-            pong.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            pong.kill()
-            pong.wait()
+        wait_or_kill(pong)
         log.close()
 
 
@@ -909,12 +914,8 @@ def multiprocess_run(scenario, domain: int, tmp: Path, timeout: float = 300.0) -
         for name, process in processes.items():
             if process.poll() is None:
                 process.send_signal(signal.SIGINT)
-        for name, process in processes.items():
-            try:
-                process.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                process.kill()
-                process.wait()
+        for process in processes.values():
+            wait_or_kill(process)
         context.try_shutdown()
     plant_log = (logs['plant'].seek(0), logs['plant'].read())[1]
     for log in logs.values():
