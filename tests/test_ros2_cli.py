@@ -13,6 +13,7 @@ import threading
 import time
 
 from conftest import next_domain, NodeProcess, VENV_BIN
+from cyl_control.controllers.base import controller_schema
 from cyl_control.graph import isolated_context
 from cyl_msgs_util import qos
 from cyl_msgs_util.bag_reader import read_bag
@@ -24,6 +25,7 @@ import yaml
 
 
 SPIN = ['--spin-time', '3']  #: discovery time of each command, generous for a loaded machine
+NODE_WAIT = ['--timeout', '20']  #: a param verb waits this long for its node to be discovered
 
 
 class Talker:
@@ -168,7 +170,8 @@ def test_topic_hz_reports_rate_and_spread_until_interrupted(live, tmp_path):
         r'average rate: (\S+)\n\tmin: (\S+)s max: (\S+)s std dev: (\S+)s window: (\d+)\n',
         log.read_text(),
     ).groups()
-    assert float(low) <= 1 / float(rate) <= float(high) and float(spread) >= 0
+    # min and max are printed to the millisecond: 1 / rate lies between them to that rounding
+    assert float(low) - 5e-4 <= 1 / float(rate) <= float(high) + 5e-4 and float(spread) >= 0
     assert int(window) >= 1
 
 
@@ -179,19 +182,22 @@ def test_param_list_get_set_describe_dump(live):
     assert names == sorted(names)
     every = ros2('param', 'list', '--filter', 'controller', *SPIN).stdout
     assert f'{node}:\n  controller\n' in every and '/talker:' not in every
-    assert ros2('param', 'get', node, 'controller').stdout == 'String value is: robust\n'
-    assert ros2('param', 'set', node, 'controller', 'pid').stdout == 'Set parameter successful\n'
-    assert ros2('param', 'get', node, 'controller', '--hide-type').stdout == 'pid\n'
-    refused = ros2('param', 'set', node, 'controller', 'nope')
+    got = ros2('param', 'get', node, 'controller', *NODE_WAIT)
+    assert got.stdout == 'String value is: robust\n', got.stderr
+    set_pid = ros2('param', 'set', node, 'controller', 'pid', *NODE_WAIT)
+    assert set_pid.stdout == 'Set parameter successful\n', set_pid.stderr
+    assert ros2('param', 'get', node, 'controller', '--hide-type', *NODE_WAIT).stdout == 'pid\n'
+    refused = ros2('param', 'set', node, 'controller', 'nope', *NODE_WAIT)
     assert refused.stderr.startswith('Setting parameter failed: controller must be one of')
-    assert ros2('param', 'set', node, 'robust.k', '2.5').returncode == 0
-    assert ros2('param', 'get', node, 'robust.k').stdout == 'Double value is: 2.5\n'
-    assert ros2('param', 'describe', node, 'robust.k').stdout == (
-        'Parameter name: robust.k\n  Type: double\n  Description: robust gain k (Eq. 27); '
-        'k >= 1 for the stability argument of Eq. 26\n  Constraints:\n    Min value: 0.0\n'
-        '    Max value: inf\n'
+    assert ros2('param', 'set', node, 'robust.k', '2.5', *NODE_WAIT).returncode == 0
+    assert ros2('param', 'get', node, 'robust.k', *NODE_WAIT).stdout == 'Double value is: 2.5\n'
+    description = controller_schema('robust')['k'].description
+    assert ros2('param', 'describe', node, 'robust.k', *NODE_WAIT).stdout == (
+        f'Parameter name: robust.k\n  Type: double\n  Description: {description}\n'
+        '  Constraints:\n    Min value: 0.0\n    Max value: inf\n'
     )
-    dumped = yaml.safe_load(ros2('param', 'dump', node).stdout)[node]['ros__parameters']
+    dump = ros2('param', 'dump', node, *NODE_WAIT).stdout
+    dumped = yaml.safe_load(dump)[node]['ros__parameters']
     assert (dumped['controller'], dumped['robust']['k'], dumped['pid']['kp']) == ('pid', 2.5, 20.0)
     assert 'rho' not in dumped['robust']  # declared without a value: unset
     missing = ros2('param', 'get', '/nobody', 'x')

@@ -19,7 +19,7 @@ import time
 from cyl_control import cli
 from cyl_control.controllers import CONTROLLERS
 from cyl_control.study import (
-    make_spec, METRIC_COLUMNS, ordered_rows, read_spec, run_task, StudyError
+    make_spec, METRIC_COLUMNS, metric_columns, ordered_rows, read_spec, run_task, StudyError
 )
 from cyl_control.study_report import read_table, statements, summary
 from cyl_sim.scenario import load_scenario, parse_setting, ScenarioError, settings_overrides
@@ -81,7 +81,11 @@ def test_the_small_study_has_every_status_it_is_built_for(small_spec, small_rows
         else:
             assert row['status'] == 'ok' and row['reason'] == ''
         failed = row['status'] != 'ok'
-        assert all((row[c] is None) == failed for c in METRIC_COLUMNS if c != 'settling_time')
+        # settling_time may be None in an ok run; saturation_fraction needs an actuator limit
+        defined = [c for c in METRIC_COLUMNS
+                   if c != 'settling_time' and not c.startswith('saturation_fraction')]
+        assert all((row[c] is None) == failed for c in defined)
+        assert all(row[c] is None for c in METRIC_COLUMNS if c.startswith('saturation_fraction'))
 
 
 def _solo(command: str, tmp_path, capsys):
@@ -100,16 +104,11 @@ def test_every_row_equals_its_solo_offline_run(small_rows, tmp_path, capsys):
         status, solo, err = _solo(row['command'], tmp_path, capsys)
         if row['status'] == 'ok':
             assert status == 0, err
-            for key, value in solo.items():
-                if key in METRIC_COLUMNS or key + '_1' in METRIC_COLUMNS:
-                    values = value if isinstance(value, list) else [value]
-                    names = [f'{key}_{j}' for j in (1, 2, 3)] if isinstance(value, list) else [
-                        key]
-                    for name, number in zip(names, values):
-                        if number is None:
-                            assert row[name] is None
-                        else:
-                            assert row[name] == pytest.approx(number, rel=1e-9, abs=1e-9), name
+            for name, number in metric_columns(solo).items():
+                if number is None:
+                    assert row[name] is None, name
+                else:
+                    assert row[name] == pytest.approx(number, rel=1e-9, abs=1e-9), name
         elif row['status'] == 'diverged':
             assert status == cli.EXIT_RUN_FAILED and row['reason'] in err
         else:

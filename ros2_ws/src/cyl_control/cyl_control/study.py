@@ -420,7 +420,9 @@ def read_spec(path: Path) -> dict:
 # --- running a task (on a worker) -------------------------------------------------------------
 
 
-_METRIC_TEMPLATE = compute_metrics(np.arange(2.0), np.zeros((2, 3)), np.zeros((2, 3)))
+_METRIC_TEMPLATE = compute_metrics(  # every metric, the applied-torque ones included
+    np.arange(2.0), np.zeros((2, 3)), np.zeros((2, 3)), np.zeros((2, 3)), np.ones(3)
+)
 #: the table's metric columns: scalars by name, per-joint lists as NAME_1..NAME_3
 METRIC_COLUMNS = tuple(
     column
@@ -431,15 +433,18 @@ METRIC_COLUMNS = tuple(
 
 
 def metric_columns(metrics: dict | None) -> dict:
-    """Return ``metrics`` (``compute_metrics``' dict) as table columns; None: all None."""
-    if metrics is None:
-        return dict.fromkeys(METRIC_COLUMNS)
-    columns = {}
-    for key, value in metrics.items():
+    """
+    Return ``metrics`` (``compute_metrics``' dict) as the table's columns, every one present.
+
+    A metric the run has not (None: no actuator limit, say) leaves its columns None.
+    """
+    columns = dict.fromkeys(METRIC_COLUMNS)
+    for key, value in (metrics or {}).items():
         values = value if isinstance(value, list) else [value]
         names = [f'{key}_{j + 1}' for j in range(len(value))] if isinstance(value, list) else [key]
         for name, number in zip(names, values):
-            columns[name] = None if number is None or not math.isfinite(number) else number
+            if name in columns:
+                columns[name] = None if number is None or not math.isfinite(number) else number
     return columns
 
 
