@@ -8,7 +8,8 @@ taken as starting at t_0 = 0.
 
 Two streaming forms compute that sum:
 
-- ``GrunwaldLetnikov``, the exact sum: O(m) per sample. It is the reference.
+- ``GrunwaldLetnikov``, the exact sum: O(m) per sample. It is the reference
+  (``GrunwaldLetnikovSum`` for a weighted sum of orders on one signal).
 - ``FastGrunwaldLetnikov`` (of one order or a weighted sum of orders on one signal): the newest
   ``window`` samples exactly, the older ones through a sum of exponentials fitted to the weights,
   each exponential a recursive state: O(window + terms) per sample whatever the memory. Its
@@ -123,6 +124,27 @@ class GrunwaldLetnikov:
             order = (slot - np.arange(used)) % self.memory
             newest_first = self._history[order]
         return self.scale * (self._weights[:used] @ newest_first)
+
+
+class GrunwaldLetnikovSum:
+    """
+    Streaming sum_i g_i D^alpha_i of one signal from exact sums (``GrunwaldLetnikov``).
+
+    The reference of ``FastGrunwaldLetnikov``, with its interface: ``orders``, ``gains``,
+    ``update`` and ``reset``.
+    """
+
+    def __init__(self, orders, gains, step: float, width: int, memory: int | None = None):
+        self.orders, self.gains = tuple(map(float, orders)), tuple(map(float, gains))
+        self._operators = [GrunwaldLetnikov(a, step, width, memory) for a in self.orders]
+
+    def reset(self) -> None:
+        for operator in self._operators:
+            operator.reset()
+
+    def update(self, sample) -> np.ndarray:
+        """Push x(t_k) and return sum_i g_i D^alpha_i x(t_k)."""
+        return sum(g * op.update(sample) for g, op in zip(self.gains, self._operators))
 
 
 class FastGrunwaldLetnikov:

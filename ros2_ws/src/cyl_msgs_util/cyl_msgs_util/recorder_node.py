@@ -198,8 +198,8 @@ class RecorderNode(Node):
             if topic in WORKBENCH_TOPICS and topic != qos.JOINT_STATES:
                 self.subscribe_workbench(topic)
         if qos.JOINT_STATES in topics:
-            self.match_started = time.monotonic()
-            self.match_deadline = self.match_started + settings.match_timeout
+            self.match_timeout = settings.match_timeout
+            self.match_deadline = time.monotonic() + settings.match_timeout
             self.match_timer = self.create_timer(
                 DISCOVERY_PERIOD, self.subscribe_states_once_matched, clock=steady
             )
@@ -228,7 +228,7 @@ class RecorderNode(Node):
         ]
         if unmatched and time.monotonic() < self.match_deadline:
             return
-        if unmatched and self.match_deadline > self.match_started:
+        if unmatched and self.match_timeout > 0:
             self.get_logger().warn(
                 f'no publisher of {", ".join(unmatched)} matched within match_timeout: '
                 f'recording {qos.JOINT_STATES} anyway'

@@ -20,7 +20,7 @@ form (the Caputo and Riemann–Liouville integrals coincide).
 from __future__ import annotations
 
 from .base import Controller, controller_schema
-from ..fractional import FastGrunwaldLetnikov, GrunwaldLetnikov, polynomial_responses
+from ..fractional import FastGrunwaldLetnikov, GrunwaldLetnikovSum, polynomial_responses
 
 
 class FopidController(Controller):
@@ -39,14 +39,12 @@ class FopidController(Controller):
             and params.lambda_order < 1.0
             and (memory or ticks) > 4 * FastGrunwaldLetnikov.DEFAULT_WINDOW
         )
-        if fast:
-            #: the fractional terms ki D^-lambda e + kd D^mu e
-            self.fractional = FastGrunwaldLetnikov(
-                orders, gains, self.period, 3, memory, horizon=2 * ticks
-            )
-        else:
-            self.operators = [GrunwaldLetnikov(a, self.period, 3, memory) for a in orders]
-        self._fast = fast
+        #: the fractional terms ki D^-lambda e + kd D^mu e
+        self.fractional = (
+            FastGrunwaldLetnikov(orders, gains, self.period, 3, memory, horizon=2 * ticks)
+            if fast
+            else GrunwaldLetnikovSum(orders, gains, self.period, 3, memory)
+        )
         self._memory = memory
         if params.derivative_form == 'caputo':
             self._caputo_responses(2 * ticks)
@@ -59,20 +57,14 @@ class FopidController(Controller):
         )
 
     def reset(self) -> None:
-        for operator in [self.fractional] if self._fast else self.operators:
-            operator.reset()
+        self.fractional.reset()
         self._tick = 0
         self._initial = None  # (e, de) at the first call, for the Caputo form
 
     def torque(self, t, q, dq, q_d, dq_d, ddq_d):
         gains = self.params
         error = q_d - q
-        if self._fast:
-            tau = gains.kp * error + self.fractional.update(error)
-        else:
-            integral, derivative = self.operators
-            tau = gains.kp * error + gains.ki * integral.update(error)
-            tau += gains.kd * derivative.update(error)
+        tau = gains.kp * error + self.fractional.update(error)
         if gains.derivative_form == 'caputo':
             if self._initial is None:
                 self._initial = (error, dq_d - dq if gains.mu_order > 1.0 else 0.0 * error)
