@@ -177,10 +177,15 @@ def test_topic_hz_reports_rate_and_spread_until_interrupted(live, tmp_path):
 
 def test_param_list_get_set_describe_dump(live):
     node = '/controller_host'
-    names = ros2('param', 'list', node, *SPIN).stdout.splitlines()
+    names = ros2_discovered(
+        lambda out: '  controller' in out, 'param', 'list', node, *SPIN
+    ).stdout.splitlines()
     assert {'  controller', '  robust.k', '  pid.kp', '  use_sim_time'} <= set(names)
     assert names == sorted(names)
-    every = ros2('param', 'list', '--filter', 'controller', *SPIN).stdout
+    every = ros2_discovered(
+        lambda out: f'{node}:\n  controller\n' in out,
+        'param', 'list', '--filter', 'controller', *SPIN,
+    ).stdout
     assert f'{node}:\n  controller\n' in every and '/talker:' not in every
     got = ros2('param', 'get', node, 'controller', *NODE_WAIT)
     assert got.stdout == 'String value is: robust\n', got.stderr
