@@ -20,7 +20,7 @@ from cyl_control.controllers import make_controller
 from cyl_control.engine import run_offline, RunRecord
 from cyl_control.metrics import compute_metrics, METRIC_KEYS
 from cyl_sim.safety import SafetyLimits
-from cyl_sim.scenario import load_scenario
+from cyl_sim.scenario import build_scenario, load_scenario, merge_config
 import numpy as np
 import pytest
 
@@ -37,9 +37,52 @@ INSTANCES = [
 ]
 
 
+#: instances whose scenarios differ in every key an instance may set (all but batch.SHARED_KEYS)
+VARIED = [
+    Instance(None, 'robust', {'mode': 'sign'}, (
+        ('true_mass_scale', 1.5), ('disturbances.viscous.coefficients', [0.2, 1.5, 0.0]),
+    )),
+    Instance(0.9, 'robust', {'mode': 'saturation', 'boundary_layer': 0.02}, (
+        ('disturbances.external.amplitude', [4.0, 0.5, 16.0]), ('initial.q', [0.0, 0.35, 0.25]),
+        ('initial.dq', [0.2, 0.0, -0.1]),
+    )),
+    Instance(None, 'pid', {}, (
+        ('trajectory.frequency', 2.0), ('trajectory.amplitude', [0.3, 0.05, 0.1]),
+        ('disturbances.static.coefficients', [0.0, 2.0, 0.5]),
+    )),
+    Instance(None, 'computed_torque', {}, (
+        ('sensor.noise.enabled', True), ('sensor.noise.seed', 3),
+        ('sensor.quantization.enabled', True), ('trajectory.phase', 0.5),
+    )),
+    Instance(None, 'robust', {'mode': 'linear'}, (
+        ('sensor.noise.enabled', True), ('sensor.noise.velocity_std', [0.01, 0.0, 0.02]),
+        ('design_uncertainty.mass_scale', 0.5), ('disturbances.static.enabled', False),
+    )),
+    Instance(1.1, 'robust', {'mode': 'sign'}),  # the batch's own scenario
+    Instance(None, 'pid', {'kp': 40.0}, (
+        ('sensor.quantization.enabled', True), ('sensor.quantization.velocity', [0.01, 0.0, 0.0]),
+        ('disturbances.external.enabled', False),
+    )),
+]
+#: the same with actuators of their own (saturation, each its limit or none) and a quintic
+SATURATED = VARIED + [
+    Instance(None, 'robust', {'mode': 'sign'}, (
+        ('actuator.saturation.enabled', True), ('actuator.saturation.limit', [30.0, 40.0, 15.0]),
+    )),
+    Instance(None, 'computed_torque', {}, (
+        ('actuator.saturation.enabled', True), ('actuator.saturation.limit', [5.0, 60.0, 20.0]),
+        ('true_mass_scale', 0.7),
+    )),
+    Instance(None, 'pid', {}, (  # a trajectory of another kind
+        ('trajectory.type', 'quintic'), ('trajectory.start', [0.1, 0.3, 0.2]),
+        ('trajectory.goal', [0.6, 0.45, 0.3]), ('trajectory.duration', 0.4),
+    )),
+]
+
+
 def alone(scenario, instance, limits=SafetyLimits()):
     """``instance`` run by itself through the offline engine."""
-    own = load_scenario(scenario.config | instance.scenario_overrides())
+    own = build_scenario(merge_config(scenario.config, instance.scenario_overrides()))
     return run_offline(
         own, make_controller(instance.controller, own, **instance.params), limits=limits
     )
@@ -77,6 +120,46 @@ def test_every_instance_equals_its_offline_run(scenario, batch, index):
         )
     assert_metrics_close(batch.metrics[index], expected.metrics())
     assert batch.finite[index]
+
+
+def test_instances_of_their_own_scenarios_equal_their_offline_runs(scenario):
+    brief = short(scenario, 0.6)
+    result = run_batch(brief, VARIED, record=True)
+    for index, instance in enumerate(VARIED):
+        expected, actual = alone(brief, instance), result.record.instance(index)
+        for name in STATES + ('tau_applied',):
+            np.testing.assert_allclose(
+                getattr(actual, name), getattr(expected, name), rtol=0, atol=1e-9,
+                err_msg=f'{index} {name}',
+            )
+        assert_metrics_close(result.metrics[index], expected.metrics())
+    scales = [1.5, 0.9, 1.2, 1.2, 1.2, 1.1, 1.2]
+    assert result.mass_scales.tolist() == scales
+
+
+def test_instances_with_their_own_actuators_stream_their_offline_metrics(scenario):
+    brief = short(scenario, 0.6)
+    result = run_batch(brief, SATURATED, chunk=5)  # chunks of mixed limits and of none
+    for index, instance in enumerate(SATURATED):
+        expected = alone(brief, instance).metrics()
+        assert_metrics_close(result.metrics[index], expected)
+    fractions = [m['saturation_fraction'] for m in result.metrics]
+    assert fractions[:len(VARIED)] + fractions[-1:] == [None] * (len(VARIED) + 1)
+    saturated = fractions[len(VARIED):-1]
+    assert all(max(fraction) > 0.0 for fraction in saturated)
+    assert 0.0 < min(saturated[-1]) < max(saturated[-1]) < 1.0
+    with pytest.raises(ValueError, match='record=True needs one actuator.saturation'):
+        run_batch(brief, SATURATED, record=True)
+
+
+@pytest.mark.parametrize('setting, shared', [
+    (('control_period', 0.002), 'control_period'), (('duration', 0.5), 'duration'),
+    (('substeps', 2), 'substeps'), (('nominal.m3', 2.0), 'nominal'),
+    (('actuator.delay_periods', 1), 'actuator.delay_periods'),
+])
+def test_an_instance_cannot_change_what_the_batch_shares(scenario, setting, shared):
+    with pytest.raises(ValueError, match=f'the instances of a batch share {shared} '):
+        run_batch(short(scenario, 0.1), [Instance(), Instance(settings=(setting,))])
 
 
 def test_batch_record_axes(scenario, batch):

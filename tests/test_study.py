@@ -30,19 +30,22 @@ import yaml
 
 
 VENV_BIN = Path(sys.executable).parent
-#: a small study with every engine path: batched and offline controllers, a key the batch engine
-#: groups by (external amplitude), samples that diverge (q2 starts outside the workspace) and
-#: samples the scenario schema refuses (a mass scale drawn below zero)
+#: a small study with every engine path: batched and offline controllers, keys that differ within
+#: one batch (external amplitude, friction, initial state, sensor noise), samples that diverge (q2
+#: starts outside the workspace) and samples the scenario schema refuses (a mass scale drawn below
+#: zero)
 SMALL = {
     'name': 'small',
     'samples': 6,
     'seed': 26,
-    'chunk': 2,
+    'chunk': 3,
     'batch_min': 2,
-    'set': {'duration': 0.3},
+    'set': {'duration': 0.3, 'sensor.noise.enabled': True},
     'distributions': {
         'true_mass_scale': {'normal': [0.8, 0.5]},
         'disturbances.external.amplitude[0]': {'choice': [5.0, 15.0]},
+        'disturbances.viscous.coefficients[2]': {'uniform': [0.0, 2.0]},
+        'sensor.noise.velocity_std[0]': {'uniform': [0.0, 0.05]},
         'initial.q[1]': {'choice': [0.3, 0.3, 2.5]},
     },
     'controllers': ['robust:sign', 'robust:linear', 'pid', 'fopid'],
@@ -70,6 +73,10 @@ def test_the_small_study_has_every_status_it_is_built_for(small_spec, small_rows
     statuses = {row['status'] for row in small_rows}
     assert {'ok', 'diverged', 'invalid'} <= statuses, statuses  # else SMALL misses its purpose
     assert {row['engine'] for row in small_rows} == {'batch', 'offline'}
+    batched = [task for task in small_spec.tasks() if task.engine == 'batch']
+    for column in ('disturbances.viscous.coefficients[2]', 'sensor.noise.velocity_std[0]',
+                   'initial.q[1]', 'true_mass_scale'):  # one batch, samples of their own scenarios
+        assert len({s.values[column] for s in batched[0].samples}) > 1, column
     # the batch engine's workspace check: a pair it integrated and found outside the box
     assert any(r['engine'] == 'batch' and r['status'] == 'diverged' for r in small_rows)
     assert len(small_rows) == small_spec.runs

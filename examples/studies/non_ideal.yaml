@@ -1,6 +1,6 @@
 # cyl study examples/studies/non_ideal.yaml --out out/non_ideal
-# Mass, friction, disturbance and reference uncertain together: each sample its own scenario
-# (the batch engine then integrates only samples that share everything but the mass scale).
+# Mass, friction, disturbance and reference uncertain together: each sample its own scenario, the
+# batchable controllers integrated together by the batch engine all the same.
 name: non_ideal
 scenario: paper
 samples: 60

@@ -1,16 +1,21 @@
 """
 Batch engine: many instances of one scenario's closed loop integrated together.
 
-The integration is vectorised over the batch. An instance is the scenario with its own true mass
-scale (``true_mass_scale``: J13, m2, m3 = scale x nominal) and its own controller constants
-(robust: mode, k, c, ...; pid and computed_torque: kp, ki, kd). Every instance runs exactly the
-tick sequence of the offline engine (``engine.run_offline``): at t_k the controller's torque for
-(q_k, dq_k) and the desired at t_k (the state as the scenario's sensor measures it), clamped to the
-plant's torque limits (``cyl_sim.safety.SafetyLimits``) and passed through the scenario's actuator
-(delay, saturation; the same ``Sensor`` and ``Actuator`` objects on (3, B) arrays), is held over
-[t_k, t_k+1) with RK4 (``cyl_sim.integrator.rk4_joint_step``, ``substeps`` per period). The results
-equal running each instance alone through the offline engine (tests/test_batch.py: every state to
-1e-9).
+The integration is vectorised over the batch. An instance is the batch's scenario with its own
+scenario settings (``settings``: dotted keys as ``cyl run --set``; any key but ``SHARED_KEYS``: the
+true masses, initial state, friction, disturbance, trajectory, design uncertainty, sensor and
+actuator saturation may differ per instance) or only its own true mass scale (``mass_scale``:
+J13, m2, m3 = scale x nominal), and its own controller constants (robust: mode, k, c, ...; pid and
+computed_torque: kp, ki, kd). Every instance runs exactly the tick sequence of the offline engine
+(``engine.run_offline``) on its own scenario: at t_k the controller's torque for (q_k, dq_k) and
+the desired at t_k (the state as the instance's sensor measures it), clamped to the plant's torque
+limits (``cyl_sim.safety.SafetyLimits``) and passed through the instance's actuator (delay,
+saturation), is held over [t_k, t_k+1) with RK4 (``cyl_sim.integrator.rk4_joint_step``,
+``substeps`` per period). A term every instance shares stays one value (the ``Sensor``,
+``Actuator`` and trajectory of the scenario on (3, B) arrays); a term that differs is a (B,) or
+(3, B) array (``StackedDisturbances``, ``trajectories.stacked``, ``StackedSensor``,
+``stacked_actuator``). The results equal running each instance alone through the offline engine
+(tests/test_batch.py: every state to 1e-9).
 
 Arrays are joint-major: a batch state is (6, B) (q1..q3, dq1..dq3 rows), torques (3, B);
 per-instance constants are (B,) arrays broadcasting along the joint axis. The scalar modules' code
@@ -42,12 +47,17 @@ classes, every one built as ``cls(scenario, size, params)`` by ``batch_controlle
 from __future__ import annotations
 
 from dataclasses import dataclass, field, replace
+import json
 import math
 import time
 
+from cyl_sim import trajectories
+from cyl_sim.actuation import stacked_actuator
 from cyl_sim.integrator import rk4_joint_step, seconds
-from cyl_sim.model import LumpedParameters, Manipulator
+from cyl_sim.model import LumpedParameters, Manipulator, StackedDisturbances
 from cyl_sim.safety import SafetyLimits
+from cyl_sim.scenario import build_scenario, merge_config, settings_overrides
+from cyl_sim.sensing import stacked_sensor
 import numpy as np
 
 from .controllers import make_controller
@@ -75,7 +85,12 @@ SCENARIO_KEYS = (
     'disturbances.external',
     'trajectory',
     'design_uncertainty',
+    'sensor',
+    'actuator',
 )
+#: The scenario keys every instance of one batch shares (the batch's scenario's); an instance's
+#: ``settings`` may change any other key of SCENARIO_KEYS.
+SHARED_KEYS = ('duration', 'control_period', 'substeps', 'nominal', 'actuator.delay_periods')
 
 
 def integrates(key: str) -> bool:
@@ -83,27 +98,43 @@ def integrates(key: str) -> bool:
     return any(key == prefix or key.startswith(prefix + '.') for prefix in SCENARIO_KEYS)
 
 
+def shared_part(config: dict) -> dict:
+    """Return the values of ``SHARED_KEYS`` in a resolved scenario mapping: equal in one batch."""
+    values = {}
+    for key in SHARED_KEYS:
+        value = config
+        for name in key.split('.'):
+            value = value[name]
+        values[key] = value
+    return values
+
+
 @dataclass(frozen=True)
 class Instance:
     """
-    One member of a batch: a scenario's masses under a controller's constants.
+    One member of a batch: a scenario under a controller's constants.
 
-    The scenario with masses ``mass_scale`` x nominal (None: the scenario's own
-    ``true_mass_scale``) under ``controller`` with the constants ``params`` (any of its declared
+    The batch's scenario with the (dotted key, value) ``settings`` (``cyl run --set``'s, any key
+    but ``SHARED_KEYS``) and masses ``mass_scale`` x nominal (None: the scenario's own
+    ``true_mass_scale``), under ``controller`` with the constants ``params`` (any of its declared
     parameters).
     """
 
     mass_scale: float | None = None
     controller: str = 'robust'
     params: dict = field(default_factory=dict)
+    settings: tuple = ()
 
     def scenario_overrides(self) -> dict:
         """
-        Return what makes this instance's scenario out of the batch's.
+        Return what makes this instance's scenario out of the batch's (a nested mapping).
 
-        It is for running the instance alone (``load_scenario``).
+        It is for running the instance alone (``merge_config`` over the batch's scenario).
         """
-        return {} if self.mass_scale is None else {'true_mass_scale': float(self.mass_scale)}
+        overrides = settings_overrides(self.settings)
+        if self.mass_scale is not None:
+            overrides['true_mass_scale'] = float(self.mass_scale)
+        return overrides
 
 
 def grid(mass_scale=(None,), k=(None,), c=(None,), mode=('linear',)) -> list:
@@ -222,12 +253,15 @@ class StreamingMetrics:
     ``update(t, error, torque, applied)`` with (3, B) arrays at every tick k = 0..N, t_k = k h
     (``applied``: the torque applied over the period that ended at t_k); ``result()`` gives the
     (B,) or (3, B) arrays of every METRIC_KEYS entry (settling_time NaN where ``compute_metrics``
-    gives None, saturation_fraction None without a ``torque_limit``).
+    gives None, saturation_fraction None without a ``torque_limit``). ``torque_limit``: (3,) for
+    every instance, or (3, B) of each instance's (NaN: none; its saturation_fraction NaN).
     """
 
     def __init__(self, size: int, torque_limit=None):
         self.size = size
-        self.limit = None if torque_limit is None else np.asarray(torque_limit, float)[:, None]
+        self.limit = None if torque_limit is None else np.asarray(torque_limit, float)
+        if self.limit is not None and self.limit.ndim == 1:
+            self.limit = self.limit[:, None]
         self.sum_applied2, self.peak_applied = np.zeros((3, size)), np.zeros((3, size))
         self.saturated_periods = np.zeros((3, size))
         self.ticks = 0
@@ -304,7 +338,7 @@ class StreamingMetrics:
             'peak_torque_applied': self.peak_applied.copy(),
             'saturation_fraction': None
             if self.limit is None
-            else self.saturated_periods / (count - 1),
+            else np.where(np.isnan(self.limit), np.nan, self.saturated_periods / (count - 1)),
         }
 
 
@@ -322,10 +356,10 @@ def _metric_dicts(arrays: dict, size: int) -> list:
                 row[key] = None
                 continue
             value = arrays[key][..., i]
-            if value.ndim:
+            if key in ('settling_time', 'saturation_fraction') and np.isnan(value).any():
+                row[key] = None  # never settled; no actuator limit
+            elif value.ndim:
                 row[key] = value.tolist()
-            elif key == 'settling_time' and math.isnan(value):
-                row[key] = None
             else:
                 row[key] = float(value)
         rows.append(row)
@@ -389,24 +423,117 @@ def _finite_or_none(value):
     return value if value is None or math.isfinite(value) else None
 
 
-def _controllers(scenario, instances) -> list:
+def _controllers(own: list, instances) -> list:
     """
-    Return a validated scalar controller per instance.
+    Return a validated scalar controller per instance, for its own scenario (``own``).
 
-    There is one object per distinct (controller, params).
+    There is one object per distinct (controller, params, scenario).
     """
     built, result = {}, []
-    for instance in instances:
+    for scenario, instance in zip(own, instances):
         if instance.controller not in BATCH_CONTROLLERS:
             raise ValueError(
                 f'the batch engine runs {", ".join(BATCH_CONTROLLERS)} controllers, not '
                 f'{instance.controller!r}'
             )
-        key = (instance.controller, tuple(sorted(instance.params.items())))
+        key = (instance.controller, tuple(sorted(instance.params.items())), id(scenario))
         if key not in built:
             built[key] = make_controller(instance.controller, scenario, **instance.params)
         result.append(built[key])
     return result
+
+
+def _instance_scenarios(scenario, instances) -> list:
+    """
+    Return each instance's own scenario: ``scenario`` with its ``settings`` (one per settings).
+
+    An instance changing a key of ``SHARED_KEYS`` is a ValueError naming the key.
+    """
+    shared = shared_part(scenario.config)
+    built, own = {'[]': scenario}, []
+    for instance in instances:
+        key = json.dumps(list(instance.settings))
+        if key not in built:
+            config = merge_config(scenario.config, settings_overrides(instance.settings))
+            for name, value in shared_part(config).items():
+                if value != shared[name]:
+                    raise ValueError(
+                        f'the instances of a batch share {name} (the batch: {shared[name]!r}), '
+                        f'an instance sets {value!r}'
+                    )
+            built[key] = build_scenario(config)
+        own.append(built[key])
+    return own
+
+
+def _distinct(values: list, key=id) -> tuple:
+    """Return (the distinct ``values`` by ``key``, the (B,) index of each value among them)."""
+    found, distinct = {}, []
+    index = np.empty(len(values), dtype=np.intp)
+    for i, value in enumerate(values):
+        first = found.setdefault(key(value), len(distinct))
+        if first == len(distinct):
+            distinct.append(value)
+        index[i] = first
+    return distinct, index
+
+
+class _ChunkScenarios:
+    """
+    The scenarios of a chunk's instances, as the terms of its plant, sensor and actuator.
+
+    A term every instance shares stays one value (a float, the scenario's own object); a term
+    that differs is one entry per instance: a (B,) array, a (3, B) array or a stacked object.
+    """
+
+    def __init__(self, own: list, ticks: int):
+        self.scenarios, self.index = _distinct(own)
+        self.ticks = ticks
+
+    def column(self, values: list):
+        """Return one value per distinct scenario as a float (all equal) or a (B,) array."""
+        if all(v == values[0] for v in values):
+            return float(values[0])
+        return np.array(values, dtype=float)[self.index]
+
+    def by_key(self, name: str) -> tuple:
+        """Return (the scenarios of distinct ``name`` mappings, each instance's index in them)."""
+        distinct, index = _distinct(
+            self.scenarios, key=lambda s: json.dumps(s.config[name], sort_keys=True)
+        )
+        return distinct, index[self.index]
+
+    def disturbances(self) -> StackedDisturbances:
+        terms = [s.plant.disturbances for s in self.scenarios]
+        return StackedDisturbances(*(
+            tuple(self.column([getattr(d, name)[j] for d in terms]) for j in range(3))
+            for name in ('viscous', 'static', 'external')
+        ))
+
+    def initial_state(self) -> np.ndarray:
+        """Return the (6, B) initial state."""
+        state = np.stack([np.concatenate([s.q0, s.dq0]) for s in self.scenarios], axis=1)
+        return state[:, self.index]
+
+    def trajectory(self):
+        distinct, index = self.by_key('trajectory')
+        return trajectories.stacked([s.trajectory for s in distinct], index)
+
+    def sensor(self):
+        distinct, index = self.by_key('sensor')
+        return stacked_sensor([s.config['sensor'] for s in distinct], index, self.ticks)
+
+    def actuator(self):
+        distinct, index = self.by_key('actuator')
+        return stacked_actuator([s.config['actuator'] for s in distinct], index)
+
+    def metric_limit(self):
+        """Return the actuator limit of the metrics: (3,), None, or (3, B) (NaN: none)."""
+        distinct, index = self.by_key('actuator')
+        limits = [actuator_limit(s) for s in distinct]
+        if len(limits) == 1:
+            return limits[0]
+        return np.array([[math.nan] * 3 if x is None else x for x in limits]).T[:, index]
 
 
 def _step(acceleration, X, torque, t0: float, h: float, substeps: int):
@@ -422,17 +549,18 @@ def _step(acceleration, X, torque, t0: float, h: float, substeps: int):
 
 
 def _run_chunk(
-    scenario, masses, groups, limits, time_axis, record, progress=None, done=0, total=0
+    scenario, own, masses, groups, limits, time_axis, record, progress=None, done=0, total=0
 ):
     """
-    Integrate the instances of true masses ``masses`` x nominal, ticks at ``time_axis`` [s].
+    Integrate the instances of scenarios ``own`` and true masses ``masses`` x nominal.
 
-    Return (StreamingMetrics.result arrays, finite (B,), inside (B,), saturated (B,), the chunk's
-    RunRecord or None); inside: q2 and q3 stayed in the workspace box of ``limits`` after every
-    step, which the offline engine checks (a NaN is outside).
+    The ticks are at ``time_axis`` [s]. Return (StreamingMetrics.result arrays, finite (B,),
+    inside (B,), saturated (B,), the chunk's RunRecord or None); inside: q2 and q3 stayed in the
+    workspace box of ``limits`` after every step, which the offline engine checks (a NaN is
+    outside).
     """
     size, count = len(masses), len(time_axis)
-    nominal = scenario.nominal
+    nominal, chunk = scenario.nominal, _ChunkScenarios(own, scenario.num_ticks)
     J13, m2, m3 = (
         nominal.J13 * masses,
         nominal.m2 * masses,
@@ -440,35 +568,36 @@ def _run_chunk(
     )  # ManipulatorParameters.scaled
     plant = Manipulator(
         LumpedParameters(J13=J13, radial_mass=m2 + 4.0 * m3, m3=m3, g=nominal.g),
-        scenario.plant.disturbances,
+        chunk.disturbances(),
     )
-    X = np.empty((6, size))
-    X[:3], X[3:] = scenario.q0[:, None], scenario.dq0[:, None]
+    X = chunk.initial_state()
     limit = np.asarray(limits.torque_limit, dtype=float)[:, None]
     saturated = np.zeros(size, dtype=np.int64)
     inside = np.ones(size, dtype=bool)
     (r_low, r_high), (z_low, z_high) = limits.radial_range, limits.vertical_range
-    metrics = StreamingMetrics(size, actuator_limit(scenario))
-    sensor, actuator = scenario.make_sensor(), scenario.make_actuator()
+    metrics = StreamingMetrics(size, chunk.metric_limit())
+    sensor, actuator = chunk.sensor(), chunk.actuator()
     applied = np.zeros((3, size))  # the torque applied over the period that ended at t_k
     # while integrating: (N+1, 3, B) buffers, each tick's (3, B) signals stored contiguously
     names = RunRecord.SIGNALS + RunRecord.OPTIONAL_SIGNALS
     recorded = {name: np.empty((count, 3, size)) for name in names} if record else None
     substeps = scenario.substeps
     h = seconds(scenario.period_ns) / substeps
-    sample = scenario.trajectory.sample
+    sample = chunk.trajectory().sample
     for k, t in enumerate(time_axis.tolist()):
         q, dq = X[:3], X[3:]
-        q_d, dq_d, ddq_d = (v[:, None] for v in sample(t))
+        desired = sample(t)  # (3, 1) columns, or (3, B) when the instances' trajectories differ
         q_m, dq_m = sensor.measure(k, q, dq)
         if len(groups) == 1:
-            torque = groups[0][1].torque(t, q_m, dq_m, q_d, dq_d, ddq_d)
+            torque = groups[0][1].torque(t, q_m, dq_m, *desired)
         else:
             torque = np.empty((3, size))
             for columns, controller in groups:
+                mine = desired if desired[0].shape[1] == 1 else [v[:, columns] for v in desired]
                 torque[:, columns] = controller.torque(
-                    t, q_m[:, columns], dq_m[:, columns], q_d, dq_d, ddq_d
+                    t, q_m[:, columns], dq_m[:, columns], *mine
                 )
+        q_d, dq_d, ddq_d = desired
         metrics.update(t, q_d - q, torque, applied)
         if record:
             for name, value in zip(recorded, (q, dq, q_d, dq_d, ddq_d, torque, applied)):
@@ -552,16 +681,20 @@ def run_batch(
     for name, value in (('chunk', chunk), ('workers', workers)):
         if isinstance(value, bool) or int(value) != value or value < 1:
             raise ValueError(f'{name} must be a positive integer, got {value!r}')
-    default_scale = float(scenario.config['true_mass_scale'])
-    scales = np.array(
-        [default_scale if i.mass_scale is None else float(i.mass_scale) for i in instances]
-    )
+    own = _instance_scenarios(scenario, instances)
+    scales = np.array([
+        float(s.config['true_mass_scale'] if i.mass_scale is None else i.mass_scale)
+        for s, i in zip(own, instances)
+    ])
     if not (np.all(np.isfinite(scales)) and np.all(scales > 0)):
         raise ValueError(
             'mass scales must be positive finite numbers, got '
             f'{scales[~(scales > 0)][:3].tolist()}'
         )
-    controllers = _controllers(scenario, instances)
+    if record and len({actuator_limit(s) for s in own}) > 1:
+        raise ValueError('record=True needs one actuator.saturation for the whole batch '
+                         '(the record has one torque limit)')
+    controllers = _controllers(own, instances)
     # integrate grouped by (controller, mode) so that a group's instances are contiguous columns
     keys = [(c.name, c.values.get('mode', '')) for c in controllers]
     order = sorted(range(len(instances)), key=lambda i: keys[i])
@@ -577,6 +710,7 @@ def run_batch(
                 members,
                 (
                     scenario,
+                    [own[i] for i in members],
                     scales[members],
                     _chunk_groups(scenario, controllers, keys, members),
                     limits,

@@ -173,10 +173,10 @@ class StudySpec:
         """
         Return the study's tasks, in an order fixed by the spec alone.
 
-        Batch-engine tasks: up to ``chunk`` samples of one scenario but for the true mass scale,
-        under every batchable controller, when that group makes at least ``batch_min`` runs;
-        offline tasks: one controller on up to ``OFFLINE_SAMPLES`` samples, one run per pair,
-        every other pair.
+        Batch-engine tasks: up to ``chunk`` samples that share ``batch.SHARED_KEYS`` (duration,
+        control period, ...: a batch's; every other key may differ per sample), under every
+        batchable controller, when that group makes at least ``batch_min`` runs; offline tasks:
+        one controller on up to ``OFFLINE_SAMPLES`` samples, one run per pair, every other pair.
         """
         samples = [self.draw(i) for i in range(self.samples)]
         batched = tuple(c for c in self.controllers if c.batchable) if self.uses_batch else ()
@@ -187,8 +187,8 @@ class StudySpec:
             except ScenarioError:  # an invalid sample: its offline rows say why
                 alone.append(sample)
                 continue
-            del config['true_mass_scale']
-            groups.setdefault(json.dumps(config, sort_keys=True), []).append(sample)
+            shared = json.dumps(batch.shared_part(config), sort_keys=True)
+            groups.setdefault(shared, []).append(sample)
         tasks = []
         for members in groups.values():
             if len(members) * len(batched) < self.batch_min:
@@ -472,20 +472,20 @@ def _batch_rows(base_config: dict, samples: tuple, entries: tuple) -> list:
     """
     Return the rows of every (sample, entry) pair, integrated together by ``run_batch``.
 
-    The samples differ in ``true_mass_scale`` only (``StudySpec.tasks``). A pair the batch leaves
-    diverged (or a batch the engine refuses) is run by the offline engine, which gives its reason.
+    The samples share ``batch.SHARED_KEYS`` (``StudySpec.tasks``); each is an instance with its
+    settings over the first sample's scenario. A pair the batch leaves diverged (or a batch the
+    engine refuses) is run by the offline engine, which gives its reason.
     """
-    configs = [merge_config(base_config, settings_overrides(s.settings)) for s in samples]
-    pairs = [(sample, entry, config) for sample, config in zip(samples, configs)
-             for entry in entries]
-    instances = [batch.Instance(config['true_mass_scale'], entry.name, entry.params)
-                 for _, entry, config in pairs]
+    pairs = [(sample, entry) for sample in samples for entry in entries]
+    instances = [batch.Instance(None, entry.name, entry.params, sample.settings)
+                 for sample, entry in pairs]
     try:
-        result = batch.run_batch(build_scenario(configs[0]), instances)
+        first = build_scenario(merge_config(base_config, settings_overrides(samples[0].settings)))
+        result = batch.run_batch(first, instances)
     except Exception:  # noqa: B902 (each pair is then run alone, which names its failure)
         result = None
     rows = []
-    for i, (sample, entry, _) in enumerate(pairs):
+    for i, (sample, entry) in enumerate(pairs):
         if result is not None and result.finite[i] and result.inside[i]:
             rows.append(_row(sample, entry, 'batch', 'ok', metrics=result.metrics[i]))
         else:

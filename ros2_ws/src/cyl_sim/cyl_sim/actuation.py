@@ -17,7 +17,11 @@ import numpy as np
 
 
 class Actuator:
-    """A d-period command delay followed by per-joint saturation (module docstring)."""
+    """
+    A d-period command delay followed by per-joint saturation (module docstring).
+
+    ``limit``: (3,) [N m, N, N], or a batch's (3, B) of one limit per instance (inf: none).
+    """
 
     def __init__(self, delay_periods: int = 0, limit=None):
         if int(delay_periods) != delay_periods or delay_periods < 0:
@@ -52,7 +56,9 @@ class Actuator:
         )
         if self.limit is None:
             return torque
-        limit = self.limit.reshape((3,) + (1,) * (torque.ndim - 1))
+        limit = self.limit
+        if limit.ndim < torque.ndim:  # one limit for a whole batch: (3, 1)
+            limit = limit.reshape((3,) + (1,) * (torque.ndim - 1))
         return np.clip(torque, -limit, limit)
 
 
@@ -62,3 +68,20 @@ def actuator_of(config: dict) -> Actuator:
     return Actuator(
         config['delay_periods'], saturation['limit'] if saturation['enabled'] else None
     )
+
+
+def stacked_actuator(configs: list, index) -> Actuator:
+    """
+    Return the actuator of a batch: ``configs`` the distinct ``actuator`` mappings, one delay.
+
+    ``index`` (B,) is each instance's mapping; the instances without saturation get an infinite
+    limit. One mapping gives ``actuator_of``'s actuator.
+    """
+    if len(configs) == 1:
+        return actuator_of(configs[0])
+    delays = {c['delay_periods'] for c in configs}
+    if len(delays) > 1:
+        raise ValueError(f'the instances of a batch need one actuator.delay_periods, got {delays}')
+    limits = [c['saturation']['limit'] if c['saturation']['enabled'] else [np.inf] * 3
+              for c in configs]
+    return Actuator(delays.pop(), np.array(limits, dtype=float).T[:, np.asarray(index)])

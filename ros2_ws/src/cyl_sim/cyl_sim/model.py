@@ -106,6 +106,20 @@ class Disturbances:
             raise ValueError('friction coefficients must be non-negative')
 
 
+@dataclass(frozen=True)
+class StackedDisturbances:
+    """
+    The ``Disturbances`` of a batch of robots, for ``Manipulator.joint_acceleration``.
+
+    Each term is three entries, each a float (shared by the batch) or a (B,) array (one value per
+    robot). Unchecked: built from ``Disturbances`` that were checked (the batch engine's).
+    """
+
+    viscous: tuple  #: [N s/m or N m s/rad] (Eq. 34)
+    static: tuple  #: [N or N m] (Eq. 35)
+    external: tuple  #: [N m or N] (Eq. 36)
+
+
 def inertia_diagonal(params: ManipulatorParameters, q) -> np.ndarray:
     """Return the diagonal of M(q) (Eq. 31 is diagonal) [kg m^2, kg, kg]."""
     radial = params.radial_mass
@@ -202,7 +216,8 @@ class Manipulator:
     """
     The true plant: inertial parameters plus disturbances.
 
-    It evaluates Eq. 1 for the joint accelerations.
+    It evaluates Eq. 1 for the joint accelerations. A batch's plant takes ``LumpedParameters`` and
+    ``StackedDisturbances`` of (B,) arrays.
     """
 
     params: ManipulatorParameters = field(default_factory=ManipulatorParameters)

@@ -80,6 +80,73 @@ class Quintic:
         return self.start + s * span, ds * span, dds * span
 
 
+class _Shared:
+    """One trajectory for a whole batch: its (3,) vectors as (3, 1) columns."""
+
+    def __init__(self, trajectory):
+        self.trajectory = trajectory
+
+    def sample(self, t: float):
+        return tuple(v[:, None] for v in self.trajectory.sample(t))
+
+
+class _StackedSumOfSines:
+    """Sums of sines of one term count, a column each: ``SumOfSines.sample`` on (3, B) arrays."""
+
+    def __init__(self, distinct: list, index):
+        def columns(values):
+            return np.stack(values, axis=-1)[..., index]
+
+        self.offset = columns([t.offset for t in distinct])
+        self.terms = [
+            (
+                columns([t.terms[i].amplitude for t in distinct]),
+                columns([t.terms[i].frequency for t in distinct]),
+                columns([t.terms[i].phase for t in distinct]),
+            )
+            for i in range(len(distinct[0].terms))
+        ]
+
+    def sample(self, t: float):
+        q, dq, ddq = self.offset, None, None
+        for amplitude, frequency, phase in self.terms:
+            angle = frequency * t + phase
+            s, c = np.sin(angle), np.cos(angle)
+            q = q + amplitude * s
+            velocity = amplitude * (frequency * c)
+            acceleration = amplitude * (-(frequency**2) * s)
+            dq = velocity if dq is None else dq + velocity
+            ddq = acceleration if ddq is None else ddq + acceleration
+        return q, dq, ddq
+
+
+class _Gathered:
+    """Trajectories of any kinds, each sampled and gathered into the columns of its instances."""
+
+    def __init__(self, distinct: list, index):
+        self.distinct, self.index = distinct, index
+
+    def sample(self, t: float):
+        samples = [trajectory.sample(t) for trajectory in self.distinct]
+        return tuple(np.stack(vectors, axis=-1)[:, self.index] for vectors in zip(*samples))
+
+
+def stacked(distinct: list, index):
+    """
+    Return the desired of a batch: ``sample(t)`` gives (q_d, dq_d, ddq_d) as (3, B) arrays.
+
+    ``distinct`` are the batch's different trajectories, ``index`` (B,) the one of each instance;
+    one trajectory gives (3, 1) columns (broadcasting over the batch).
+    """
+    if len(distinct) == 1:
+        return _Shared(distinct[0])
+    if all(isinstance(t, SumOfSines) for t in distinct) and len(
+        {len(t.terms) for t in distinct}
+    ) == 1:
+        return _StackedSumOfSines(distinct, np.asarray(index))
+    return _Gathered(distinct, np.asarray(index))
+
+
 def from_config(config: dict):
     """
     Build a trajectory from a scenario's ``trajectory`` mapping.

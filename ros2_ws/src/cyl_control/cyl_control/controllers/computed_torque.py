@@ -19,9 +19,13 @@ current sample, the PID's (``PidController``, whose law gives the feedback part)
 
 from __future__ import annotations
 
+import functools
+import json
+import math
+
+from cyl_sim import trajectories
 from cyl_sim.integrator import seconds
 from cyl_sim.model import rigid_body_torque
-import numpy as np
 
 from .base import controller_schema
 from .pid import PidController
@@ -36,16 +40,31 @@ def robust_effective_gain(scenario, c: float, k: float) -> float:
     phi are the robust law's defaults for ``c`` (``robust_bounds``).
     """
     bounds = robust_bounds(scenario, c)
-    total = 0.0
-    count = scenario.num_ticks + 1
-    for tick in range(count):
-        _, dq_d, ddq_d = scenario.trajectory.sample(seconds(tick * scenario.period_ns))
-        total += (
-            bounds['rho'] * float(np.linalg.norm(ddq_d))
-            + (bounds['alpha'] + bounds['beta']) * float(np.linalg.norm(dq_d))
-            + bounds['phi']
-        )
-    return k * total / count
+    speed, acceleration = mean_desired_norms(
+        json.dumps(scenario.config['trajectory'], sort_keys=True),
+        scenario.period_ns,
+        scenario.num_ticks,
+    )
+    return k * (
+        bounds['rho'] * acceleration + (bounds['alpha'] + bounds['beta']) * speed + bounds['phi']
+    )
+
+
+@functools.lru_cache(maxsize=1024)
+def mean_desired_norms(trajectory: str, period_ns: int, ticks: int) -> tuple:
+    """
+    Return the means of ||dq_d|| and ||ddq_d|| over ticks t_k = k h, k = 0..N.
+
+    ``trajectory`` is a scenario's ``trajectory`` mapping as JSON; cached, since every controller
+    of a study's samples of one trajectory asks the same.
+    """
+    desired = trajectories.from_config(json.loads(trajectory))
+    speed = acceleration = 0.0
+    for tick in range(ticks + 1):
+        _, dq_d, ddq_d = desired.sample(seconds(tick * period_ns))
+        speed += math.hypot(*dq_d.tolist())
+        acceleration += math.hypot(*ddq_d.tolist())
+    return speed / (ticks + 1), acceleration / (ticks + 1)
 
 
 class ComputedTorqueController(PidController):
