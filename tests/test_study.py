@@ -5,6 +5,7 @@ Dask: a LocalCluster of two processes and an external scheduler with two workers
 table as the tasks run in this process; failed samples are rows; Ctrl-C stops the workers.
 """
 
+import io
 import json
 import math
 import os
@@ -19,7 +20,7 @@ import time
 from cyl_control import cli
 from cyl_control.controllers import CONTROLLERS
 from cyl_control.study import (
-    make_spec, METRIC_COLUMNS, metric_columns, ordered_rows, read_spec, run_task, StudyError
+    make_spec, METRIC_COLUMNS, metric_columns, ordered_rows, read_spec, run_task, StudyError, Task
 )
 from cyl_control.study_report import read_table, statements, summary
 from cyl_sim.scenario import load_scenario, parse_setting, ScenarioError, settings_overrides
@@ -317,3 +318,21 @@ def test_ctrl_c_stops_the_workers_and_presents_no_table(tmp_path):
 def test_the_example_specs_are_valid(path):
     spec = make_spec(read_spec(path), path)
     assert spec.samples > 1 and spec.distributions and spec.tasks()
+
+
+def test_progress_weighs_the_time_left_by_the_tasks_costs(monkeypatch):
+    from cyl_control import study_cluster
+
+    now = [0.0]
+    monkeypatch.setattr(study_cluster.time, 'perf_counter', lambda: now[0])
+    cheap = Task('batch', tuple(range(30)), ('a', 'b', 'c'))
+    dear = Task('offline', (0,) * 10, ('d',))
+    stream = io.StringIO()
+    progress = study_cluster.Progress([cheap, dear], costs=[1.0, 9.0], stream=stream)
+    now[0] = 10.0
+    progress(0)  # 90 of 100 runs, a tenth of the cost, in 10 s: 90 s left, not 1 s
+    now[0] = 95.0
+    progress(1)
+    lines = stream.getvalue().splitlines()
+    assert lines[0].endswith('90/100 runs, 10 s, ~90 s left'), lines
+    assert lines[1].endswith('100/100 runs, 95 s, ~0 s left'), lines

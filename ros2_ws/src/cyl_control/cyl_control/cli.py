@@ -502,23 +502,24 @@ def _study(args) -> int:
         (args.out / name).unlink(missing_ok=True)  # nothing of an earlier study looks like this
     tasks = spec.tasks()
 
-    def announce(workers: int) -> None:  # before any task: the time and memory it will take
+    def announce(workers: int):  # before any task: the time and memory it will take
         needs = estimate(spec, tasks, workers)
         print(needs.text(spec), file=sys.stderr, flush=True)
         budget.check(needs.memory, f'study {spec.name} ({spec.runs} runs on {workers} workers)')
         if args.time_limit is not None and needs.seconds > args.time_limit:
             raise ValueError(f'study {spec.name} needs about {needs.seconds:.0f} s, above '
                              f'--time-limit {args.time_limit:g} s')
+        return needs
 
     if args.scheduler is None:  # refused before a cluster starts
-        announce(args.workers or os.cpu_count() or 1)
+        needs = announce(args.workers or os.cpu_count() or 1)
     with study_client(args.scheduler, args.workers) as client:
         workers = worker_count(client)
         if args.scheduler is not None:
-            announce(workers)
+            needs = announce(workers)
         started = time.perf_counter()
         try:
-            rows = run_study(spec, tasks, client, Progress(spec.runs))
+            rows = run_study(spec, tasks, client, Progress(tasks, needs.task_seconds))
         except Interrupted as interrupted:
             where = 'no run had finished'
             if interrupted.rows:

@@ -80,6 +80,7 @@ class Estimate:
     seconds: float  #: on ``workers`` workers, tasks spread evenly
     memory: float  #: [bytes]: workers at their largest task, the client's table
     workers: int
+    task_seconds: tuple  #: each task's on one worker, in the order of the tasks
 
     def text(self, spec) -> str:
         return (f'study {spec.name}: {spec.samples} samples x {len(spec.controllers)} controllers '
@@ -114,38 +115,55 @@ def _seconds_per_tick(spec, entries, engine: str) -> float:
 def estimate(spec, tasks: list, workers: int) -> Estimate:
     """Return the time and memory ``tasks`` need on ``workers`` workers."""
     ticks = build_scenario(spec.base_config).num_ticks + 1
-    offline = [t for t in tasks if t.engine == 'offline']
-    batched = [t for t in tasks if t.engine == 'batch']
-    seconds, largest = 0.0, 0
-    for entry in spec.controllers:
-        count = sum(len(t.samples) for t in offline if t.controllers[0] == entry)
-        if count:
-            seconds += count * ticks * _seconds_per_tick(spec, [entry], 'offline')
+    per_tick, largest = {}, 0  # seconds per tick: of an offline run by controller, of a batch
+    keys = [(task.engine, task.controllers[0].label if task.engine == 'offline' else '')
+            for task in tasks]
+    for key, task in zip(keys, tasks):
+        if key not in per_tick:
+            per_tick[key] = _seconds_per_tick(spec, task.controllers, task.engine)
+        if task.engine == 'offline':
             largest = max(largest, budget.OFFLINE_BYTES_PER_TICK * ticks)
-    if batched:
-        seconds += len(batched) * ticks * _seconds_per_tick(spec, batched[0].controllers, 'batch')
-        largest = max(largest, budget.BATCH_BYTES_PER_INSTANCE * batched[0].runs)
+        else:
+            largest = max(largest, budget.BATCH_BYTES_PER_INSTANCE * task.runs)
+    # an offline task: one run per sample; a batch: its tick costs about the same up to its chunk
+    task_seconds = tuple(
+        ticks * per_tick[key] * (len(task.samples) if task.engine == 'offline' else 1)
+        for key, task in zip(keys, tasks)
+    )
     memory = workers * (WORKER_BYTES + largest) + ROW_BYTES * spec.runs
-    return Estimate(seconds / min(workers, len(tasks)), memory, workers)
+    return Estimate(sum(task_seconds) / min(workers, len(tasks)), memory, workers, task_seconds)
 
 
 class Progress:
-    """A one-line progress bar on stderr (redrawn on a terminal, every 10 % otherwise)."""
+    """
+    A one-line progress bar on stderr (redrawn on a terminal, every 10 % otherwise).
+
+    Called with the index of each task finished. The bar counts runs; the time left weighs the
+    tasks by ``costs`` (``Estimate.task_seconds``; default: by their runs), since a batch task's
+    runs cost a fraction of an offline run each.
+    """
 
     WIDTH = 30
 
-    def __init__(self, total: int, stream=sys.stderr):
-        self.total, self.stream = total, stream
+    def __init__(self, tasks: list, costs=None, stream=sys.stderr):
+        self.runs = [task.runs for task in tasks]
+        self.costs = list(self.runs if costs is None else costs)
+        self.total, self.stream = sum(self.runs), stream
+        self.done, self.cost_done = 0, 0.0
         self.started, self.reported = time.perf_counter(), -10
         self.tty = stream.isatty()
 
-    def __call__(self, done: int) -> None:
+    def __call__(self, index: int) -> None:
+        self.done += self.runs[index]
+        self.cost_done += self.costs[index]
+        done = self.done
         percent = 100 * done // self.total
         if not self.tty and percent < self.reported + 10 and done < self.total:
             return
         self.reported = percent
         elapsed = time.perf_counter() - self.started
-        left = elapsed * (self.total - done) / done if done else float('nan')
+        cost_left = sum(self.costs) - self.cost_done
+        left = elapsed * cost_left / self.cost_done if self.cost_done > 0 else float('nan')
         bar = '#' * (self.WIDTH * done // self.total)
         start, end = ('\r', '') if self.tty else ('', '\n')
         self.stream.write(f'{start}study [{bar:<{self.WIDTH}}] {done}/{self.total} runs, '
@@ -176,12 +194,13 @@ def run_study(spec, tasks: list, client, progress=None) -> list:
         client.submit(run_task, spec.base_config, task, pure=False, key=f'study-{token}-{i}')
         for i, task in enumerate(tasks)
     ]
+    index = {future.key: i for i, future in enumerate(futures)}
     rows, total = [], sum(t.runs for t in tasks)
     try:
         for future in as_completed(futures):
             rows += future.result()
             if progress is not None:
-                progress(len(rows))
+                progress(index[future.key])
     except KeyboardInterrupt:
         client.cancel(futures)
         raise Interrupted(ordered_rows(spec, rows), total) from None
