@@ -108,7 +108,11 @@ DESCRIPTIONS = {
     'study_runs_per_s_2_workers': 'the same study on 2 workers: controller-runs per wall s',
     'study_speedup_2_workers': 'study_runs_per_s_2_workers / study_runs_per_s_1_worker',
     'study_batch_task_runs_per_s': 'one batch-engine task of the study (its chunk of samples x '
-                                   'robust in every mode and PID), in process: runs per wall s',
+                                   'robust in every mode, PID and computed torque), in process: '
+                                   'runs per wall s',
+    'study_varied_batch_task_runs_per_s': 'the same with friction, disturbance amplitude and '
+                                          'reference frequency drawn per sample too (each '
+                                          'instance its own scenario): runs per wall s',
     'study_offline_task_runs_per_s': 'the same runs as one offline run each, in process: runs '
                                      'per wall s',
 }
@@ -400,6 +404,14 @@ def bench_batch(args, results, samples):
     }
 
 
+#: distributions of the bench's varied study, drawn per sample besides the mass scale
+VARIED_DISTRIBUTIONS = {
+    'disturbances.viscous.coefficients[0]': {'uniform': [0.0, 2.0]},
+    'disturbances.external.amplitude[0]': {'normal': [10.0, 3.0]},
+    'trajectory.frequency': {'uniform': [0.5, 2.0]},
+}
+
+
 def bench_study(args, results, samples):
     from cyl_control.study import make_spec, run_task, Task
     from cyl_control.study_cluster import run_study, study_client
@@ -425,23 +437,28 @@ def bench_study(args, results, samples):
                 say(f'study {r + 1}/{args.repeats}, {workers} worker(s): {len(rows)} runs of '
                     f'{args.batch_duration:g} s, {throughput[workers][-1]:.3g} runs/s')
     batch_task = next(t for t in tasks if t.engine == 'batch')
+    varied = make_spec(data | {'distributions': data['distributions'] | VARIED_DISTRIBUTIONS})
+    varied_task = next(t for t in varied.tasks() if t.engine == 'batch')
     alone = [Task('offline', (sample,), (entry,))
              for sample in batch_task.samples for entry in batch_task.controllers]
-    in_task = {'batch': [], 'offline': []}
+    in_task = {'batch': [], 'offline': [], 'varied_batch': []}
     for r in range(args.repeats):
-        for engine, work in (('batch', [batch_task]), ('offline', alone)):
+        for engine, work, base in (('batch', [batch_task], spec), ('offline', alone, spec),
+                                   ('varied_batch', [varied_task], varied)):
             started = time.perf_counter()
             for task in work:
-                run_task(spec.base_config, task)
-            in_task[engine].append(batch_task.runs / (time.perf_counter() - started))
+                run_task(base.base_config, task)
+            in_task[engine].append(sum(t.runs for t in work) / (time.perf_counter() - started))
         say(f'study task {r + 1}/{args.repeats}: {batch_task.runs} runs, batch engine '
-            f'{in_task["batch"][-1]:.3g} runs/s, offline {in_task["offline"][-1]:.3g} runs/s')
+            f'{in_task["batch"][-1]:.3g} runs/s (varied scenarios '
+            f'{in_task["varied_batch"][-1]:.3g}), offline {in_task["offline"][-1]:.3g} runs/s')
     one, two = median(throughput[1]), median(throughput[2])
     results['study_runs_per_s_1_worker'] = one
     results['study_runs_per_s_2_workers'] = two
     results['study_speedup_2_workers'] = two / one
     results['study_batch_task_runs_per_s'] = median(in_task['batch'])
     results['study_offline_task_runs_per_s'] = median(in_task['offline'])
+    results['study_varied_batch_task_runs_per_s'] = median(in_task['varied_batch'])
     results['details']['study'] = {
         'spec': data,
         'controllers': [c.label for c in spec.controllers],
@@ -449,6 +466,7 @@ def bench_study(args, results, samples):
                   for engine in ('batch', 'offline')},
         'runs': spec.runs,
         'batch_task_runs': batch_task.runs,
+        'varied_distributions': VARIED_DISTRIBUTIONS,
     }
     samples['study_runs_per_s'] = {'1_worker': throughput[1], '2_workers': throughput[2]}
     samples['study_task_runs_per_s'] = in_task
@@ -1135,6 +1153,7 @@ def flat_rows(results: dict) -> list:
         'study_speedup_2_workers',
         'study_batch_task_runs_per_s',
         'study_offline_task_runs_per_s',
+        'study_varied_batch_task_runs_per_s',
     ]
     for key in order:
         if key in results:
