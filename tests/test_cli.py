@@ -5,8 +5,13 @@ import subprocess
 import sys
 
 from cyl_control.cli import main
+from cyl_control.controllers import make_controller
+from cyl_control.engine import run_offline
 from cyl_control.metrics import METRIC_KEYS
 from cyl_msgs_util.bag_writer import BagWriter
+from cyl_sim.safety import SafetyLimits
+from cyl_sim.scenario import load_scenario
+import numpy as np
 import pytest
 
 
@@ -46,6 +51,20 @@ def test_run_offline_writes_metrics(tmp_path, capsys):
         and run['uncertain']
     )
     assert 'robust' in capsys.readouterr().out
+
+
+def test_run_says_when_the_plant_clamped_the_command(tmp_path, capsys):
+    base = ['run', '--offline', '--duration', '1', '--out', str(tmp_path)]
+    assert main([*base, '--controller', 'robust', '--mode', 'sign', '--param', 'k=1.5']) == 0
+    scenario = load_scenario({'duration': 1.0})
+    record = run_offline(scenario, make_controller('robust', scenario, mode='sign', k=1.5))
+    over = np.abs(record.tau[:-1, 1]) > SafetyLimits().torque_limit[1]  # tau_2 only
+    assert over.sum() > 0
+    notice = (f'robust: the plant clamped the command to its torque limit in {over.sum()} of '
+              f'1000 periods (joint 2 peak |tau| {np.abs(record.tau[:-1, 1]).max():.4g} > 500)')
+    assert notice in capsys.readouterr().err
+    assert main([*base, '--controller', 'pid']) == 0
+    assert 'clamped' not in capsys.readouterr().err
 
 
 def test_paper_offline_runs_the_series_and_the_fair_comparison(tmp_path, capsys):

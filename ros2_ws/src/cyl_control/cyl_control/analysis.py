@@ -192,9 +192,9 @@ def _warn_unapplied(
         first = int(ticks[1:][differs][0])
         warnings.warn(
             f'{path}: in {int(differs.sum())} of {int(regular.sum())} periods the plant applied '
-            f'a torque other than the command (first at t = {seconds(first):g} s; a free-running '
-            "plant's held command, or the scenario's actuator delay or saturation); the record "
-            'holds both (tau, tau_applied)'
+            f'a torque other than the command (first at t = {seconds(first):g} s; '
+            "the plant's torque limit, a free-running plant's held command, or the scenario's "
+            'actuator delay or saturation); the record holds both (tau, tau_applied)'
         )
 
 

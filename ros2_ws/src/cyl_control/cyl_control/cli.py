@@ -30,6 +30,7 @@ from cyl_sim.scenario import parse_setting, ScenarioError, settings_overrides
 from . import budget
 from .controllers import CONTROLLERS
 from .controllers.robust import MODES
+from .engine import torque_limit_notice
 from .experiments import format_table, PAPER_SERIES, run_spec_offline, RunSpec, write_metrics
 
 
@@ -327,7 +328,11 @@ def _run_rows(specs, args) -> list:
     rows = []
     for index, spec in enumerate(specs, 1):
         print(f'[{index}/{len(specs)}] {spec.name}', file=sys.stderr, flush=True)
-        rows.append(runner(spec, _scenario_overrides(args))[1])
+        record, row = runner(spec, _scenario_overrides(args))
+        notice = torque_limit_notice(spec.name, record)
+        if notice is not None:
+            print(notice, file=sys.stderr)
+        rows.append(row)
     return rows
 
 

@@ -149,3 +149,25 @@ def actuator_limit(scenario) -> tuple | None:
     """Return the scenario's actuator torque limit per joint [N m, N, N], None without one."""
     saturation = scenario.config['actuator']['saturation']
     return tuple(saturation['limit']) if saturation['enabled'] else None
+
+
+def torque_limit_notice(name: str, record: RunRecord, limits: SafetyLimits = SafetyLimits()):
+    """
+    Return one line saying how often ``limits`` clamped the run's commands, or None if never.
+
+    Periods k = 0..N-1 (tau_N is not applied); the record's torque metrics are of the command,
+    its ``*_applied`` ones of the torque the joints received.
+    """
+    limit = np.asarray(limits.torque_limit, dtype=float)
+    over = np.abs(record.tau[:-1]) > limit
+    clamped = int(over.any(axis=1).sum())
+    if not clamped:
+        return None
+    joints = [j for j in range(3) if over[:, j].any()]
+    peaks = ', '.join(
+        f'joint {j + 1} peak |tau| {np.abs(record.tau[:-1, j]).max():.4g} > {limit[j]:g}'
+        for j in joints
+    )
+    return (f'{name}: the plant clamped the command to its torque limit in {clamped} of '
+            f'{len(over)} periods ({peaks}); rms/peak torque are of the command, '
+            '*_applied of the torque applied')
