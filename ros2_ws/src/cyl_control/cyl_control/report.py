@@ -817,7 +817,14 @@ def design_section(config: dict, rows: list) -> list[str]:
     ]
 
 
-STABILITY_FIGURE_RUNS = ('robust_sign', 'robust_linear', 'robust', 'computed_torque')
+#: the runs of the stability figure, each with its line style: the smooth runs' traces nearly
+#: coincide, so each is drawn thinner and broken over the one before (all stay visible)
+STABILITY_FIGURE_RUNS = {
+    'robust_sign': {'linewidth': 0.8},
+    'robust_linear': {'linewidth': 3.0},
+    'robust': {'linewidth': 1.8, 'linestyle': (0, (5, 3))},
+    'computed_torque': {'linewidth': 1.2, 'linestyle': (0, (1, 2))},
+}
 
 
 def stability_figure(signals: dict, out_dir) -> Path:
@@ -825,18 +832,16 @@ def stability_figure(signals: dict, out_dir) -> Path:
     Write ``out_dir/stability_lyapunov.png``: V(t), dV/dt and ||S(t)|| of the runs.
 
     ``signals`` maps run names to ``stability.stability_signals``; those of STABILITY_FIGURE_RUNS
-    present are drawn.
+    present are drawn, the legend above the plots.
     """
-    figure, axes = _figure(3, 1, 'Lyapunov function V = SᵀM0S/2 along the runs (Eq. 26)')
     drawn = [name for name in STABILITY_FIGURE_RUNS if name in signals]
+    figure, axes = _figure(3, 1, 'Lyapunov function V = SᵀM0S/2 along the runs (Eq. 26)',
+                           legend_entries=len(drawn))
     for name in drawn:
-        values = signals[name]
-        label = run_label(name)
-        axes[0, 0].plot(*decimate(values['time'], values['V']), linewidth=1.0, label=label)
-        axes[1, 0].plot(*decimate(values['time'][:-1], values['dV']), linewidth=0.8, label=label)
-        axes[2, 0].plot(
-            *decimate(values['time'], values['surface_norm']), linewidth=1.0, label=label
-        )
+        values, style = signals[name], STABILITY_FIGURE_RUNS[name] | {'label': run_label(name)}
+        axes[0, 0].plot(*decimate(values['time'], values['V']), **style)
+        axes[1, 0].plot(*decimate(values['time'][:-1], values['dV']), **style)
+        axes[2, 0].plot(*decimate(values['time'], values['surface_norm']), **style)
     threshold = axes[2, 0].axhline(
         REACHING_THRESHOLD,
         color='0.4',
@@ -852,7 +857,7 @@ def stability_figure(signals: dict, out_dir) -> Path:
         axis.set_yscale(scale)
         axis.set_ylabel(ylabel)
         axis.grid(alpha=0.3, which='both')
-    axes[0, 0].legend(fontsize='small', ncol=2, loc='upper right')
+    _legend(figure, axes[0, 0])
     axes[2, 0].legend(handles=[threshold], fontsize='small', loc='upper right')
     axes[2, 0].set_xlabel(TIME_LABEL)
     return _save(figure, Path(out_dir) / 'stability_lyapunov.png')
