@@ -34,6 +34,10 @@ INSTANCES = [
     Instance(None, 'robust', {'mode': 'linear'}),
     Instance(1.1, 'pid', {'kp': 40.0, 'kd': 25.0}),
     Instance(0.9, 'robust', {'mode': 'sign', 'k': 1.5, 'c': 20.0}),
+    Instance(1.2, 'fopid', {}),
+    Instance(0.9, 'fopid', {'kp': 50.0, 'ki': 5.0}),
+    Instance(1.3, 'fopid', {'mu_order': 0.6, 'derivative_form': 'caputo'}),  # a group of its own
+    Instance(1.0, 'fopid', {'gl_form': 'exact', 'memory': 0.5, 'kd': 10.0}),
 ]
 
 
@@ -63,6 +67,8 @@ VARIED = [
         ('sensor.quantization.enabled', True), ('sensor.quantization.velocity', [0.01, 0.0, 0.0]),
         ('disturbances.external.enabled', False),
     )),
+    Instance(None, 'fopid', {}, (('true_mass_scale', 0.7), ('trajectory.frequency', 1.5))),
+    Instance(None, 'fopid', {'ki': 4.0}, (('sensor.noise.enabled', True),)),
 ]
 #: the same with actuators of their own (saturation, each its limit or none) and a quintic
 SATURATED = VARIED + [
@@ -133,7 +139,7 @@ def test_instances_of_their_own_scenarios_equal_their_offline_runs(scenario):
                 err_msg=f'{index} {name}',
             )
         assert_metrics_close(result.metrics[index], expected.metrics())
-    scales = [1.5, 0.9, 1.2, 1.2, 1.2, 1.1, 1.2]
+    scales = [1.5, 0.9, 1.2, 1.2, 1.2, 1.1, 1.2, 0.7, 1.2]
     assert result.mass_scales.tolist() == scales
 
 
@@ -235,6 +241,7 @@ def test_every_batched_controller_is_its_scalar_law_per_column(scenario, name):
         'robust': [{'k': 0.5}, {'k': 1.0}, {'k': 2.0, 'c': 12.0}],
         'pid': [{'kp': 10.0}, {'kp': 20.0, 'ki': 0.0}, {'kd': 40.0}],
         'computed_torque': [{'kp': 100.0}, {'kd': 10.0, 'ki': 5.0}, {'k': 2.0}],
+        'fopid': [{'kp': 10.0}, {'ki': 4.0, 'kd': 5.0}, {}],
     }[name]
     controllers = [make_controller(name, scenario, **params) for params in varied]
     batched = batch_controller(scenario, controllers)
@@ -338,7 +345,7 @@ def test_grid_sample_and_rows(scenario):
 @pytest.mark.parametrize(
     'instances, message',
     [
-        ([Instance(controller='fopid')], 'batch engine runs robust, pid'),
+        ([Instance(controller='adaptive_optimal')], 'batch engine runs robust, pid'),
         ([Instance(params={'k': -1.0})], 'parameter k must be >= 0'),
         ([Instance(mass_scale=0.0)], 'mass scales must be positive'),
         ([], 'at least one instance'),

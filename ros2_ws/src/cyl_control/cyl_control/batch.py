@@ -5,13 +5,13 @@ The integration is vectorised over the batch. An instance is the batch's scenari
 scenario settings (``settings``: dotted keys as ``cyl run --set``; any key but ``SHARED_KEYS``: the
 true masses, initial state, friction, disturbance, trajectory, design uncertainty, sensor and
 actuator saturation may differ per instance) or only its own true mass scale (``mass_scale``:
-J13, m2, m3 = scale x nominal), and its own controller constants (robust: mode, k, c, ...; pid and
-computed_torque: kp, ki, kd). Every instance runs exactly the tick sequence of the offline engine
-(``engine.run_offline``) on its own scenario: at t_k the controller's torque for (q_k, dq_k) and
-the desired at t_k (the state as the instance's sensor measures it), clamped to the plant's torque
-limits (``cyl_sim.safety.SafetyLimits``) and passed through the instance's actuator (delay,
-saturation), is held over [t_k, t_k+1) with RK4 (``cyl_sim.integrator.rk4_joint_step``,
-``substeps`` per period). A term every instance shares stays one value (the ``Sensor``,
+J13, m2, m3 = scale x nominal), and its own controller constants (robust: mode, k, c, ...; pid,
+computed_torque and fopid: kp, ki, kd). Every instance runs exactly the tick sequence of the
+offline engine (``engine.run_offline``) on its own scenario: at t_k the controller's torque for
+(q_k, dq_k) and the desired at t_k (the state as the instance's sensor measures it), clamped to
+the plant's torque limits (``cyl_sim.safety.SafetyLimits``) and passed through the instance's
+actuator (delay, saturation), is held over [t_k, t_k+1) with RK4
+(``cyl_sim.integrator.rk4_joint_step``, ``substeps`` per period). A term every instance shares stays one value (the ``Sensor``,
 ``Actuator`` and trajectory of the scenario on (3, B) arrays); a term that differs is a (B,) or
 (3, B) array (``StackedDisturbances``, ``trajectories.stacked``, ``StackedSensor``,
 ``stacked_actuator``). The results equal running each instance alone through the offline engine
@@ -22,8 +22,10 @@ per-instance constants are (B,) arrays broadcasting along the joint axis. The sc
 does the work wherever it is written for arrays: the plant is ``Manipulator.joint_acceleration``
 with per-instance masses (``LumpedParameters`` of arrays), the robust law is
 ``RobustController.torque`` (written per component) with the derived constants of ``robust_bounds``
-(through ``from_scenario``), PID is ``PidController.torque`` and computed torque
-``ComputedTorqueController.torque``; all unchanged.
+(through ``from_scenario``), PID is ``PidController.torque``, computed torque
+``ComputedTorqueController.torque`` and FOPID ``FopidController.torque`` (instances of one set of
+orders and memory together, their fractional terms one unit-gain operator per order on the 3 B
+error columns); all unchanged.
 
 Those axes stay inside the engine; what leaves it has the axes of ``engine.RunRecord``: with
 ``record=True`` the result's ``record`` is one RunRecord of the batch, signals (B, N+1, 3), and
@@ -62,6 +64,7 @@ import numpy as np
 
 from .controllers import make_controller
 from .controllers.computed_torque import ComputedTorqueController
+from .controllers.fopid import FopidController
 from .controllers.pid import PidController
 from .controllers.robust import RobustController
 from .engine import actuator_limit, RunRecord
@@ -185,9 +188,13 @@ class BatchController:
     string constant one value for the batch), its signals (3, B) arrays.
 
     Built as ``cls(scenario, size, params)``, ``params`` the scalar class's frozen constants with
-    (B,) arrays; ``size`` (B) is set before the scalar ``__init__`` runs, so a ``reset`` sizing
-    internal state by it works from construction on.
+    (B,) arrays (but for the text ones and ``SHARED``: one value for the batch); ``size`` (B) is
+    set before the scalar ``__init__`` runs, so a ``reset`` sizing internal state by it works from
+    construction on.
     """
+
+    #: numeric constants every instance of one batched controller shares (grouped by them)
+    SHARED: tuple = ()
 
     def __init__(self, scenario, size: int, params):
         self.size = size
@@ -219,7 +226,44 @@ class BatchComputedTorque(BatchPid, ComputedTorqueController):
         return np.array(super().torque(t, q, dq, q_d, dq_d, ddq_d))
 
 
-BATCH_CLASSES = {cls.name: cls for cls in (BatchRobust, BatchPid, BatchComputedTorque)}
+class _PerInstanceGains:
+    """
+    sum_i g_i D^alpha_i of a (3, B) signal, g_i (B,) gains: a unit-gain operator per order.
+
+    Each operator (``FopidController.fractional_operator``) runs on the 3 B columns flattened.
+    """
+
+    def __init__(self, operators: list, gains):
+        self.operators, self.gains = operators, gains
+
+    def reset(self) -> None:
+        for operator in self.operators:
+            operator.reset()
+
+    def update(self, sample) -> np.ndarray:
+        flat = sample.reshape(-1)
+        return sum(g * op.update(flat).reshape(sample.shape)
+                   for g, op in zip(self.gains, self.operators))
+
+
+class BatchFopid(BatchController, FopidController):
+    """
+    ``FopidController`` (its ``torque``) with (B,) gains kp, ki, kd; one set of orders and memory.
+
+    Its fractional terms are ki D^-lambda e + kd D^mu e on (3, B) errors (``_PerInstanceGains``).
+    """
+
+    SHARED = ('lambda_order', 'mu_order', 'memory')
+
+    def fractional_operator(self, orders, gains, width: int):
+        unit = [super(BatchFopid, self).fractional_operator((alpha,), (1.0,), width * self.size)
+                for alpha in orders]
+        return _PerInstanceGains(unit, gains)
+
+
+BATCH_CLASSES = {
+    cls.name: cls for cls in (BatchRobust, BatchPid, BatchComputedTorque, BatchFopid)
+}
 BATCH_CONTROLLERS = tuple(BATCH_CLASSES)
 
 
@@ -234,9 +278,9 @@ def batch_controller(scenario, controllers: list):
         raise ValueError(
             f'the batch engine runs {", ".join(BATCH_CONTROLLERS)} controllers, not {first.name!r}'
         )
-    values = {}
+    values, shared = {}, BATCH_CLASSES[first.name].SHARED
     for name, value in first.values.items():
-        if isinstance(value, str):
+        if isinstance(value, str) or name in shared:
             if any(c.values[name] != value for c in controllers):
                 raise ValueError(f'a batched controller needs one {name}, got several')
             values[name] = value
@@ -443,6 +487,15 @@ def _controllers(own: list, instances) -> list:
     return result
 
 
+def _group_key(controller) -> tuple:
+    """Return (name, the constants its batched controller shares) of a scalar controller."""
+    shared = BATCH_CLASSES[controller.name].SHARED
+    return (controller.name, *(
+        (name, value) for name, value in controller.values.items()
+        if isinstance(value, str) or name in shared
+    ))
+
+
 def _instance_scenarios(scenario, instances) -> list:
     """
     Return each instance's own scenario: ``scenario`` with its ``settings`` (one per settings).
@@ -627,7 +680,7 @@ def _chunk_groups(scenario, controllers, keys, members) -> list:
     """
     Return (columns, batched controller) for each run of equal keys in ``members``.
 
-    The keys are (controller, mode).
+    The keys are ``_group_key``'s.
     """
     groups, first = [], 0
     while first < len(members):
@@ -695,8 +748,9 @@ def run_batch(
         raise ValueError('record=True needs one actuator.saturation for the whole batch '
                          '(the record has one torque limit)')
     controllers = _controllers(own, instances)
-    # integrate grouped by (controller, mode) so that a group's instances are contiguous columns
-    keys = [(c.name, c.values.get('mode', '')) for c in controllers]
+    # integrate grouped by controller and the constants one batched controller shares (its text
+    # ones, mode say, and SHARED) so that a group's instances are contiguous columns
+    keys = [_group_key(c) for c in controllers]
     order = sorted(range(len(instances)), key=lambda i: keys[i])
     count = scenario.num_ticks + 1
     time_axis = np.array([seconds(k * scenario.period_ns) for k in range(count)])
@@ -751,12 +805,12 @@ def run_batch(
     for (members, _), output in zip(jobs, outputs):
         arrays, chunk_finite, chunk_inside, chunk_saturated, chunk_record = output
         for key, value in arrays.items():
-            if value is None:
-                metric_arrays[key] = None
+            if value is None:  # none of the chunk's instances has it (an actuator limit): NaN
+                metric_arrays.setdefault(key, None)
                 continue
-            metric_arrays.setdefault(key, np.empty(value.shape[:-1] + (size,)))[..., members] = (
-                value
-            )
+            if metric_arrays.get(key) is None:
+                metric_arrays[key] = np.full(value.shape[:-1] + (size,), math.nan)
+            metric_arrays[key][..., members] = value
         finite[members], inside[members] = chunk_finite, chunk_inside
         saturated[members] = chunk_saturated
         if record:

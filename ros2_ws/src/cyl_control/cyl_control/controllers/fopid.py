@@ -31,24 +31,31 @@ class FopidController(Controller):
 
     def __init__(self, scenario, params):
         super().__init__(scenario, params)
-        memory = max(1, round(params.memory / self.period)) if params.memory > 0 else None
-        ticks = scenario.num_ticks + 1
-        orders, gains = (-params.lambda_order, params.mu_order), (params.ki, params.kd)
+        self._memory = max(1, round(params.memory / self.period)) if params.memory > 0 else None
+        self._ticks = scenario.num_ticks + 1
+        #: the fractional terms ki D^-lambda e + kd D^mu e
+        self.fractional = self.fractional_operator(
+            (-params.lambda_order, params.mu_order), (params.ki, params.kd), 3
+        )
+        if params.derivative_form == 'caputo':
+            self._caputo_responses(2 * self._ticks)
+        self.reset()
+
+    def fractional_operator(self, orders, gains, width: int):
+        """
+        Return the streaming sum_i gains_i D^orders_i of a ``width``-vector error.
+
+        ``fast`` (``FastGrunwaldLetnikov``) where it applies, else the exact sums.
+        """
+        memory, ticks = self._memory, self._ticks
         fast = (
-            params.gl_form == 'fast'
-            and params.lambda_order < 1.0
+            self.params.gl_form == 'fast'
+            and self.params.lambda_order < 1.0
             and (memory or ticks) > 4 * FastGrunwaldLetnikov.DEFAULT_WINDOW
         )
-        #: the fractional terms ki D^-lambda e + kd D^mu e
-        self.fractional = (
-            FastGrunwaldLetnikov(orders, gains, self.period, 3, memory, horizon=2 * ticks)
-            if fast
-            else GrunwaldLetnikovSum(orders, gains, self.period, 3, memory)
-        )
-        self._memory = memory
-        if params.derivative_form == 'caputo':
-            self._caputo_responses(2 * ticks)
-        self.reset()
+        if fast:
+            return FastGrunwaldLetnikov(orders, gains, self.period, width, memory, 2 * ticks)
+        return GrunwaldLetnikovSum(orders, gains, self.period, width, memory)
 
     def _caputo_responses(self, count):
         """Tabulate D^mu 1 and D^mu t for ``count`` ticks (``polynomial_responses``)."""
