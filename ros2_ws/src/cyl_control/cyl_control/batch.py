@@ -11,9 +11,9 @@ offline engine (``engine.run_offline``) on its own scenario: at t_k the controll
 (q_k, dq_k) and the desired at t_k (the state as the instance's sensor measures it), clamped to
 the plant's torque limits (``cyl_sim.safety.SafetyLimits``) and passed through the instance's
 actuator (delay, saturation), is held over [t_k, t_k+1) with RK4
-(``cyl_sim.integrator.rk4_joint_step``, ``substeps`` per period). A term every instance shares stays one value (the ``Sensor``,
-``Actuator`` and trajectory of the scenario on (3, B) arrays); a term that differs is a (B,) or
-(3, B) array (``StackedDisturbances``, ``trajectories.stacked``, ``StackedSensor``,
+(``cyl_sim.integrator.rk4_joint_step``, ``substeps`` per period). A term every instance shares
+stays one value (the ``Sensor``, ``Actuator`` and trajectory of the scenario on (3, B) arrays); a
+term that differs is a (B,) or (3, B) array (``StackedDisturbances``, ``trajectories.stacked``, ``StackedSensor``,
 ``stacked_actuator``). The results equal running each instance alone through the offline engine
 (tests/test_batch.py: every state to 1e-9).
 
