@@ -158,6 +158,21 @@ def test_instances_with_their_own_actuators_stream_their_offline_metrics(scenari
         run_batch(brief, SATURATED, record=True)
 
 
+def test_the_instances_own_saturation_in_the_record_and_across_chunks(scenario):
+    brief = short(scenario, 0.3)  # the batch's scenario has no actuator saturation
+    limit = [5.0, 60.0, 20.0]
+    saturated = (('actuator.saturation.enabled', True), ('actuator.saturation.limit', limit))
+    both = [Instance(None, 'pid', {}, saturated), Instance(None, 'robust', {}, saturated)]
+    mixed = [Instance(None, 'pid', {}), Instance(None, 'pid', {}, saturated)]
+    cases = [(both, {'record': True}), (mixed, {'chunk': 1}), (mixed[::-1], {'chunk': 1}),
+             (mixed, {'workers': 2})]  # chunks without a limit before and after one with it
+    for instances, options in cases:
+        result = run_batch(brief, instances, **options)
+        for index, instance in enumerate(instances):
+            assert_metrics_close(result.metrics[index], alone(brief, instance).metrics())
+    assert run_batch(brief, both, record=True).record.torque_limit == tuple(limit)
+
+
 @pytest.mark.parametrize('setting, shared', [
     (('control_period', 0.002), 'control_period'), (('duration', 0.5), 'duration'),
     (('substeps', 2), 'substeps'), (('nominal.m3', 2.0), 'nominal'),

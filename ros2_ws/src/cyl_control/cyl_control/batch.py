@@ -13,9 +13,9 @@ the plant's torque limits (``cyl_sim.safety.SafetyLimits``) and passed through t
 actuator (delay, saturation), is held over [t_k, t_k+1) with RK4
 (``cyl_sim.integrator.rk4_joint_step``, ``substeps`` per period). A term every instance shares
 stays one value (the ``Sensor``, ``Actuator`` and trajectory of the scenario on (3, B) arrays); a
-term that differs is a (B,) or (3, B) array (``StackedDisturbances``, ``trajectories.stacked``, ``StackedSensor``,
-``stacked_actuator``). The results equal running each instance alone through the offline engine
-(tests/test_batch.py: every state to 1e-9).
+term that differs is a (B,) or (3, B) array (``StackedDisturbances``, ``trajectories.stacked``,
+``StackedSensor``, ``stacked_actuator``). The results equal running each instance alone through
+the offline engine (tests/test_batch.py: every state to 1e-9).
 
 Arrays are joint-major: a batch state is (6, B) (q1..q3, dq1..dq3 rows), torques (3, B);
 per-instance constants are (B,) arrays broadcasting along the joint axis. The scalar modules' code
@@ -669,7 +669,7 @@ def _run_chunk(
         if not record
         else RunRecord(
             time=time_axis,
-            torque_limit=actuator_limit(scenario),
+            torque_limit=actuator_limit(chunk.scenarios[0]),  # every instance's (run_batch)
             **{name: values.transpose(2, 0, 1) for name, values in recorded.items()},
         )
     )
@@ -744,7 +744,8 @@ def run_batch(
             'mass scales must be positive finite numbers, got '
             f'{scales[~(scales > 0)][:3].tolist()}'
         )
-    if record and len({actuator_limit(s) for s in own}) > 1:
+    torque_limits = {actuator_limit(s) for s in own}
+    if record and len(torque_limits) > 1:
         raise ValueError('record=True needs one actuator.saturation for the whole batch '
                          '(the record has one torque limit)')
     controllers = _controllers(own, instances)
@@ -817,7 +818,7 @@ def run_batch(
             for name, values in signals.items():
                 values[members] = getattr(chunk_record, name)
     batch_record = (
-        RunRecord(time=time_axis, torque_limit=actuator_limit(scenario), **signals)
+        RunRecord(time=time_axis, torque_limit=torque_limits.pop(), **signals)
         if record
         else None
     )
