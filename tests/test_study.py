@@ -336,3 +336,22 @@ def test_progress_weighs_the_time_left_by_the_tasks_costs(monkeypatch):
     lines = stream.getvalue().splitlines()
     assert lines[0].endswith('90/100 runs, 10 s, ~90 s left'), lines
     assert lines[1].endswith('100/100 runs, 95 s, ~0 s left'), lines
+
+
+def test_a_pair_whose_controller_refuses_its_sample_leaves_the_rest_batched():
+    spec = make_spec({
+        'name': 'bounds', 'samples': 4, 'seed': 2, 'chunk': 4, 'batch_min': 2,
+        'set': {'duration': 0.1},
+        # the robust law's default constants need a design mass bound below 1 (robust_bounds)
+        'distributions': {'design_uncertainty.mass_scale': {'choice': [0.2, 1.0]}},
+        'controllers': ['robust:sign', 'pid'],
+    })
+    (task,) = [t for t in spec.tasks() if t.engine == 'batch']
+    assert len(task.samples) == 4
+    rows = run_task(spec.base_config, task)
+    refused = [r for r in rows if r['design_uncertainty.mass_scale'] == 1.0
+               and r['controller'] == 'robust:sign']
+    assert refused and all(r['status'] == 'error' and r['engine'] == 'offline'
+                           and 'design_uncertainty.mass_scale' in r['reason'] for r in refused)
+    rest = [r for r in rows if r not in refused]
+    assert len(rest) == 6 and all(r['status'] == 'ok' and r['engine'] == 'batch' for r in rest)

@@ -473,24 +473,47 @@ def _batch_rows(base_config: dict, samples: tuple, entries: tuple) -> list:
     Return the rows of every (sample, entry) pair, integrated together by ``run_batch``.
 
     The samples share ``batch.SHARED_KEYS`` (``StudySpec.tasks``); each is an instance with its
-    settings over the first sample's scenario. A pair the batch leaves diverged (or a batch the
-    engine refuses) is run by the offline engine, which gives its reason.
+    settings over the first sample's scenario. A pair the batch leaves diverged is run by the
+    offline engine, which gives its reason (engine ``batch``). When the batch engine refuses the
+    batch, the pairs whose controller cannot be built for their scenario run offline alone
+    (engine ``offline``, their row says why) and the others are batched again.
     """
+    first = build_scenario(merge_config(base_config, settings_overrides(samples[0].settings)))
     pairs = [(sample, entry) for sample in samples for entry in entries]
-    instances = [batch.Instance(None, entry.name, entry.params, sample.settings)
-                 for sample, entry in pairs]
+    alone = []
     try:
-        first = build_scenario(merge_config(base_config, settings_overrides(samples[0].settings)))
-        result = batch.run_batch(first, instances)
-    except Exception:  # noqa: B902 (each pair is then run alone, which names its failure)
-        result = None
-    rows = []
+        result = _run_pairs(first, pairs)
+    except Exception:  # noqa: B902 (a pair's controller refused its scenario, say: find which)
+        builds = [_builds(base_config, *pair) for pair in pairs]
+        alone = [pair for pair, ok in zip(pairs, builds) if not ok]
+        pairs = [pair for pair, ok in zip(pairs, builds) if ok]
+        try:
+            result = _run_pairs(first, pairs) if pairs else None
+        except Exception:  # noqa: B902 (each pair is then run alone, which names its failure)
+            alone, pairs = alone + pairs, []
+    rows = [_offline_row(base_config, sample, entry) for sample, entry in alone]
     for i, (sample, entry) in enumerate(pairs):
-        if result is not None and result.finite[i] and result.inside[i]:
+        if result.finite[i] and result.inside[i]:
             rows.append(_row(sample, entry, 'batch', 'ok', metrics=result.metrics[i]))
         else:
             rows.append(_offline_row(base_config, sample, entry) | {'engine': 'batch'})
     return rows
+
+
+def _run_pairs(scenario, pairs: list):
+    """Return ``run_batch`` of the (sample, entry) pairs, each an instance with its settings."""
+    return batch.run_batch(scenario, [batch.Instance(None, entry.name, entry.params,
+                                                     sample.settings) for sample, entry in pairs])
+
+
+def _builds(base_config: dict, sample: Sample, entry: ControllerEntry) -> bool:
+    """Tell whether ``entry``'s controller can be built for ``sample``'s scenario."""
+    try:
+        scenario = build_scenario(merge_config(base_config, settings_overrides(sample.settings)))
+        make_controller(entry.name, scenario, **entry.params)
+    except Exception:  # noqa: B902 (whatever it is, the offline run of the pair reports it)
+        return False
+    return True
 
 
 def run_task(base_config: dict, task: Task) -> list:
