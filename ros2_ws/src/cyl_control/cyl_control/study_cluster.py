@@ -112,6 +112,18 @@ def _seconds_per_tick(spec, entries, engine: str) -> float:
     return seconds[-1] / CALIBRATION_TICKS
 
 
+def _noise_bytes(spec, task, ticks: int) -> int:
+    """
+    Return at most the sensor noise draws of a batch task hold [bytes].
+
+    ``StackedSensor`` keeps 2 x 3 draws per tick of each distinct seed; taken as one seed per
+    sample when a sample's sensor noise is on.
+    """
+    enabled = spec.base_config['sensor']['noise']['enabled']
+    noisy = any(dict(s.settings).get('sensor.noise.enabled', enabled) for s in task.samples)
+    return 2 * 6 * 8 * ticks * len(task.samples) if noisy else 0  # the draws and a copy
+
+
 def estimate(spec, tasks: list, workers: int) -> Estimate:
     """Return the time and memory ``tasks`` need on ``workers`` workers."""
     ticks = build_scenario(spec.base_config).num_ticks + 1
@@ -124,7 +136,8 @@ def estimate(spec, tasks: list, workers: int) -> Estimate:
         if task.engine == 'offline':
             largest = max(largest, budget.OFFLINE_BYTES_PER_TICK * ticks)
         else:
-            largest = max(largest, budget.BATCH_BYTES_PER_INSTANCE * task.runs)
+            largest = max(largest, budget.BATCH_BYTES_PER_INSTANCE * task.runs
+                          + _noise_bytes(spec, task, ticks))
     # an offline task: one run per sample; a batch: its tick costs about the same up to its chunk
     task_seconds = tuple(
         ticks * per_tick[key] * (len(task.samples) if task.engine == 'offline' else 1)
