@@ -11,6 +11,7 @@ from cyl_control.controllers.adaptive_optimal import linearised_error_dynamics, 
 from cyl_control.controllers.robust import robust_bounds, sliding_surface
 from cyl_control.engine import run_offline
 from cyl_control.fractional import GrunwaldLetnikov
+from cyl_sim.model import LumpedParameters
 from cyl_sim.scenario import load_scenario
 import numpy as np
 import pytest
@@ -161,6 +162,28 @@ def test_riccati_residual_is_zero(paper):
     residual = A.T @ P + P @ A - P @ B @ np.linalg.solve(controller.R, B.T) @ P + controller.Q
     assert np.max(np.abs(residual)) < 1e-8 * np.max(np.abs(P))
     assert np.all(np.linalg.eigvals(A - B @ K).real < 0)
+
+
+def test_riccati_solution_is_scipy_s_and_falls_back_to_it(paper, monkeypatch):
+    from cyl_control.controllers import adaptive_optimal
+    from scipy.linalg import solve_continuous_are
+
+    controller = make_controller('adaptive_optimal', paper)
+    Q, R = controller.Q, controller.R
+    rng = np.random.default_rng(11)
+    states = [(np.zeros(3), np.zeros(3))]  # at rest: three decoupled double integrators
+    states += [(rng.uniform([-1, 0.1, 0], [1, 0.6, 0.5]), rng.normal(size=3)) for _ in range(20)]
+    for scale in (0.2, 1.0, 5.0):  # estimates from the projection floor to its ceiling
+        model = LumpedParameters(*(scale * paper.nominal.linear_parameters()), g=9.81)
+        for q, dq in states:
+            A, B = linearised_error_dynamics(model, q, dq)
+            K, P = lqr_gain(A, B, Q, R)
+            reference = solve_continuous_are(A, B, Q, R)
+            scale_p = np.abs(reference).max()
+            np.testing.assert_allclose(P, reference, rtol=1e-9, atol=1e-9 * scale_p)
+    monkeypatch.setattr(adaptive_optimal, 'CARE_TOLERANCE', -1.0)  # no eigenvector P accepted
+    K, P = lqr_gain(A, B, Q, R)
+    np.testing.assert_array_equal(P, solve_continuous_are(A, B, Q, R))
 
 
 def test_parameter_estimates_move_toward_the_true_values(excited):
