@@ -9,8 +9,8 @@ The law, with x = [q - q_d; dq - dq_d] and hats for the current estimates:
 
 1. Every ``riccati_period`` s, linearise the estimated error dynamics along the measured state, A =
    [[0, I], [0, -M^-1 C](q, dq)],  B = [[0], [M^-1](q)], and solve the continuous algebraic Riccati
-   equation A'P + PA - P B R^-1 B' P + Q = 0 (scipy) for K = R^-1 B' P = [K_p  K_d], with Q =
-   diag(q_position I, q_velocity I), R = r I.
+   equation A'P + PA - P B R^-1 B' P + Q = 0 (``lqr_gain``) for K = R^-1 B' P = [K_p  K_d], with
+   Q = diag(q_position I, q_velocity I), R = r I.
 2. Reference velocity dq_r = dq_d - L (q - q_d), L = K_d^-1 K_p, so that -K x = -K_d s with s = dq
    - dq_r = (dq - dq_d) + L (q - q_d).
 3. tau = Y(q, dq, dq_r, ddq_r) theta_hat - K x, ddq_r = ddq_d - L (dq - dq_d):
