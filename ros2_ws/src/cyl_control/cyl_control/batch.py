@@ -503,9 +503,9 @@ def _instance_scenarios(scenario, instances) -> list:
     An instance changing a key of ``SHARED_KEYS`` is a ValueError naming the key.
     """
     shared = shared_part(scenario.config)
-    built, own = {'[]': scenario}, []
+    built, own = {repr(()): scenario}, []
     for instance in instances:
-        key = json.dumps(list(instance.settings))
+        key = repr(instance.settings)  # (dotted key, value) pairs: numbers, lists, text
         if key not in built:
             config = merge_config(scenario.config, settings_overrides(instance.settings))
             for name, value in shared_part(config).items():
