@@ -43,11 +43,13 @@ import time
 import traceback
 
 import numpy as np
+import psutil
 
 
 BENCH = Path(__file__).resolve().parent
 ROOT = BENCH.parent
 VENV_BIN = Path(sys.executable).parent
+CPUS = os.cpu_count() or 1
 SECTIONS = (
     'offline', 'latency', 'batch', 'study', 'pingpong', 'refusal', 'graph', 'bridge',
     'multiprocess',
@@ -108,8 +110,11 @@ DESCRIPTIONS = {
     'study_runs_per_s_2_workers': 'the same study on 2 workers: controller-runs per wall s',
     'study_speedup_2_workers': 'study_runs_per_s_2_workers / study_runs_per_s_1_worker',
     'study_batch_task_runs_per_s': 'one batch-engine task of the study (its chunk of samples x '
-                                   'robust in every mode, PID and computed torque), in process: '
-                                   'runs per wall s',
+                                   'robust in every mode, PID, computed torque and FOPID), in '
+                                   'process: runs per wall s',
+    'study_steal_fraction_2_workers': 'CPU time the host of the virtual machine took (steal) '
+                                      'during the 2-worker study, as a fraction of all CPUs x '
+                                      'wall time',
     'study_varied_batch_task_runs_per_s': 'the same with friction, disturbance amplitude and '
                                           'reference frequency drawn per sample too (each '
                                           'instance its own scenario): runs per wall s',
@@ -426,16 +431,20 @@ def bench_study(args, results, samples):
     spec = make_spec(data)
     tasks = spec.tasks()
     warm = make_spec(data | {'samples': 2, 'set': {'duration': 0.01}, 'batch_min': 1})
-    throughput = {1: [], 2: []}
+    throughput, stolen = {1: [], 2: []}, {1: [], 2: []}
     for workers in (1, 2):
         with study_client(workers=workers) as client:
             run_study(warm, warm.tasks(), client)  # the workers' imports, first calls
             for r in range(args.repeats):
+                steal = psutil.cpu_times().steal
                 started = time.perf_counter()
                 rows = run_study(spec, tasks, client)
-                throughput[workers].append(len(rows) / (time.perf_counter() - started))
+                wall = time.perf_counter() - started
+                throughput[workers].append(len(rows) / wall)
+                stolen[workers].append((psutil.cpu_times().steal - steal) / (wall * CPUS))
                 say(f'study {r + 1}/{args.repeats}, {workers} worker(s): {len(rows)} runs of '
-                    f'{args.batch_duration:g} s, {throughput[workers][-1]:.3g} runs/s')
+                    f'{args.batch_duration:g} s, {throughput[workers][-1]:.3g} runs/s (the host '
+                    f'took {stolen[workers][-1]:.0%} of the CPUs meanwhile)')
     batch_task = next(t for t in tasks if t.engine == 'batch')
     varied = make_spec(data | {'distributions': data['distributions'] | VARIED_DISTRIBUTIONS})
     varied_task = next(t for t in varied.tasks() if t.engine == 'batch')
@@ -456,6 +465,7 @@ def bench_study(args, results, samples):
     results['study_runs_per_s_1_worker'] = one
     results['study_runs_per_s_2_workers'] = two
     results['study_speedup_2_workers'] = two / one
+    results['study_steal_fraction_2_workers'] = median(stolen[2])
     results['study_batch_task_runs_per_s'] = median(in_task['batch'])
     results['study_offline_task_runs_per_s'] = median(in_task['offline'])
     results['study_varied_batch_task_runs_per_s'] = median(in_task['varied_batch'])
@@ -469,6 +479,7 @@ def bench_study(args, results, samples):
         'varied_distributions': VARIED_DISTRIBUTIONS,
     }
     samples['study_runs_per_s'] = {'1_worker': throughput[1], '2_workers': throughput[2]}
+    samples['study_steal_fraction'] = {'1_worker': stolen[1], '2_workers': stolen[2]}
     samples['study_task_runs_per_s'] = in_task
 
 
@@ -1154,6 +1165,7 @@ def flat_rows(results: dict) -> list:
         'study_batch_task_runs_per_s',
         'study_offline_task_runs_per_s',
         'study_varied_batch_task_runs_per_s',
+        'study_steal_fraction_2_workers',
     ]
     for key in order:
         if key in results:
