@@ -108,7 +108,8 @@ DESCRIPTIONS = {
     'study_runs_per_s_1_worker': '`cyl study` on a LocalCluster of 1 worker: controller-runs per '
                                  'wall s (every controller, cluster started before)',
     'study_runs_per_s_2_workers': 'the same study on 2 workers: controller-runs per wall s',
-    'study_speedup_2_workers': 'study_runs_per_s_2_workers / study_runs_per_s_1_worker',
+    'study_speedup_2_workers': 'study_runs_per_s_2_workers / study_runs_per_s_1_worker (runs '
+                               'alternated)',
     'study_batch_task_runs_per_s': 'one batch-engine task of the study (its chunk of samples x '
                                    'robust in every mode, PID, computed torque and FOPID), in '
                                    'process: runs per wall s',
@@ -432,10 +433,13 @@ def bench_study(args, results, samples):
     tasks = spec.tasks()
     warm = make_spec(data | {'samples': 2, 'set': {'duration': 0.01}, 'batch_min': 1})
     throughput, stolen = {1: [], 2: []}, {1: [], 2: []}
-    for workers in (1, 2):
-        with study_client(workers=workers) as client:
+    # both clusters up at once and their runs alternated: the host's speed drifts over minutes
+    with study_client(workers=1) as one_worker, study_client(workers=2) as two_workers:
+        clients = {1: one_worker, 2: two_workers}
+        for client in clients.values():
             run_study(warm, warm.tasks(), client)  # the workers' imports, first calls
-            for r in range(args.repeats):
+        for r in range(args.repeats):
+            for workers, client in clients.items():
                 steal = psutil.cpu_times().steal
                 started = time.perf_counter()
                 rows = run_study(spec, tasks, client)
