@@ -58,7 +58,7 @@ from cyl_sim.actuation import stacked_actuator
 from cyl_sim.integrator import rk4_joint_step, seconds
 from cyl_sim.model import LumpedParameters, Manipulator, StackedDisturbances
 from cyl_sim.safety import SafetyLimits
-from cyl_sim.scenario import build_scenario, merge_config, settings_overrides
+from cyl_sim.scenario import build_scenario, config_value, merge_config, settings_overrides
 from cyl_sim.sensing import stacked_sensor
 import numpy as np
 
@@ -103,13 +103,7 @@ def integrates(key: str) -> bool:
 
 def shared_part(config: dict) -> dict:
     """Return the values of ``SHARED_KEYS`` in a resolved scenario mapping: equal in one batch."""
-    values = {}
-    for key in SHARED_KEYS:
-        value = config
-        for name in key.split('.'):
-            value = value[name]
-        values[key] = value
-    return values
+    return {key: config_value(config, key) for key in SHARED_KEYS}
 
 
 @dataclass(frozen=True)

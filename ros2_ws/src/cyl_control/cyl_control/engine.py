@@ -159,14 +159,14 @@ def torque_limit_notice(name: str, record: RunRecord, limits: SafetyLimits = Saf
     its ``*_applied`` ones of the torque the joints received.
     """
     limit = np.asarray(limits.torque_limit, dtype=float)
-    over = np.abs(record.tau[:-1]) > limit
+    magnitude = np.abs(record.tau[:-1])
+    over = magnitude > limit
     clamped = int(over.any(axis=1).sum())
     if not clamped:
         return None
-    joints = [j for j in range(3) if over[:, j].any()]
     peaks = ', '.join(
-        f'joint {j + 1} peak |tau| {np.abs(record.tau[:-1, j]).max():.4g} > {limit[j]:g}'
-        for j in joints
+        f'joint {j + 1} peak |tau| {magnitude[:, j].max():.4g} > {limit[j]:g}'
+        for j in range(3) if over[:, j].any()
     )
     return (f'{name}: the plant clamped the command to its torque limit in {clamped} of '
             f'{len(over)} periods ({peaks}); rms/peak torque are of the command, '

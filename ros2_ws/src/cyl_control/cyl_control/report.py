@@ -17,7 +17,7 @@ import math
 import os
 from pathlib import Path
 
-from cyl_sim.scenario import load_scenario
+from cyl_sim.scenario import config_value, load_scenario
 from matplotlib.figure import Figure
 import numpy as np
 
@@ -444,11 +444,11 @@ def _parameter_text(value) -> str:
 
 
 def _lookup(config: dict, dotted: str):
-    for key in dotted.split('.'):
-        if not isinstance(config, dict) or key not in config:
-            return None
-        config = config[key]
-    return config
+    """Return ``config_value``, or None for a key the mapping has not (another trajectory's)."""
+    try:
+        return config_value(config, dotted)
+    except (KeyError, TypeError):
+        return None
 
 
 def _table(header, rows) -> list[str]:

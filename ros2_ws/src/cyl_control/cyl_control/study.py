@@ -45,7 +45,8 @@ import shlex
 from cyl_msgs_util import bounded_yaml
 from cyl_sim.safety import RunFailed
 from cyl_sim.scenario import (
-    build_scenario, merge_config, resolve_config, scenario_key, ScenarioError, settings_overrides
+    build_scenario, config_value, merge_config, resolve_config, scenario_key, ScenarioError,
+    settings_overrides
 )
 import numpy as np
 
@@ -125,6 +126,10 @@ class Sample:
     values: dict  #: column -> drawn value
     settings: tuple  #: (dotted key, value) pairs over the study's fixed ones: ``cyl run --set``
 
+    def config(self, base_config: dict) -> dict:
+        """Return this sample's resolved scenario mapping (ScenarioError if the schema refuses)."""
+        return merge_config(base_config, settings_overrides(self.settings))
+
 
 @dataclass(frozen=True)
 class StudySpec:
@@ -164,7 +169,7 @@ class StudySpec:
             if d.index is None:
                 settings[d.key] = values[d.column]
             else:
-                entries = list(settings.get(d.key, _lookup(self.base_config, d.key)))
+                entries = list(settings.get(d.key, config_value(self.base_config, d.key)))
                 entries[d.index] = values[d.column]
                 settings[d.key] = entries
         return Sample(index, values, tuple(settings.items()))
@@ -183,7 +188,7 @@ class StudySpec:
         groups, alone = {}, []
         for sample in samples if batched else ():
             try:
-                config = merge_config(self.base_config, settings_overrides(sample.settings))
+                config = sample.config(self.base_config)
             except ScenarioError:  # an invalid sample: its offline rows say why
                 alone.append(sample)
                 continue
@@ -241,13 +246,6 @@ def _flat(config: dict, prefix: str = '') -> dict:
         else:
             flat[f'{prefix}{key}'] = value
     return flat
-
-
-def _lookup(config: dict, dotted: str):
-    node = config
-    for name in dotted.split('.'):
-        node = node[name]
-    return node
 
 
 # --- the spec ---------------------------------------------------------------------------------
@@ -316,12 +314,12 @@ def _distribution(column: str, definition, base_config: dict) -> Distribution:
             f'{where}: expected {{uniform|normal|integers: [a, b]}} or {{choice: [values]}}, got '
             f'{definition!r}'
         )
-    if index is not None and not (spec.is_array and index < len(_lookup(base_config, key))):
+    if index is not None and not (spec.is_array and index < len(config_value(base_config, key))):
         raise StudyError(f'{where}: {key} has no entry {index}')
     element = spec.element_type if index is not None or not spec.is_array else spec.type
     if kind == 'choice':
         for value in arguments:  # a whole value of the key: checked as the key's own
-            check = [*_lookup(base_config, key)] if index is not None else value
+            check = [*config_value(base_config, key)] if index is not None else value
             if index is not None:
                 check[index] = value
             try:
@@ -456,7 +454,7 @@ def _row(sample: Sample, entry: ControllerEntry, engine: str, status: str, reaso
 
 def _offline_row(base_config: dict, sample: Sample, entry: ControllerEntry) -> dict:
     try:
-        scenario = build_scenario(merge_config(base_config, settings_overrides(sample.settings)))
+        scenario = build_scenario(sample.config(base_config))
     except ScenarioError as error:
         return _row(sample, entry, 'offline', 'invalid', str(error))
     try:
@@ -478,7 +476,7 @@ def _batch_rows(base_config: dict, samples: tuple, entries: tuple) -> list:
     batch, the pairs whose controller cannot be built for their scenario run offline alone
     (engine ``offline``, their row says why) and the others are batched again.
     """
-    first = build_scenario(merge_config(base_config, settings_overrides(samples[0].settings)))
+    first = build_scenario(samples[0].config(base_config))
     pairs = [(sample, entry) for sample in samples for entry in entries]
     alone = []
     try:
@@ -509,7 +507,7 @@ def _run_pairs(scenario, pairs: list):
 def _builds(base_config: dict, sample: Sample, entry: ControllerEntry) -> bool:
     """Tell whether ``entry``'s controller can be built for ``sample``'s scenario."""
     try:
-        scenario = build_scenario(merge_config(base_config, settings_overrides(sample.settings)))
+        scenario = build_scenario(sample.config(base_config))
         make_controller(entry.name, scenario, **entry.params)
     except Exception:  # noqa: B902 (whatever it is, the offline run of the pair reports it)
         return False

@@ -161,7 +161,7 @@ class Progress:
     def __init__(self, tasks: list, costs=None, stream=sys.stderr):
         self.runs = [task.runs for task in tasks]
         self.costs = list(self.runs if costs is None else costs)
-        self.total, self.stream = sum(self.runs), stream
+        self.total, self.total_cost, self.stream = sum(self.runs), sum(self.costs), stream
         self.done, self.cost_done = 0, 0.0
         self.started, self.reported = time.perf_counter(), -10
         self.tty = stream.isatty()
@@ -175,7 +175,7 @@ class Progress:
             return
         self.reported = percent
         elapsed = time.perf_counter() - self.started
-        cost_left = sum(self.costs) - self.cost_done
+        cost_left = self.total_cost - self.cost_done
         left = elapsed * cost_left / self.cost_done if self.cost_done > 0 else float('nan')
         bar = '#' * (self.WIDTH * done // self.total)
         start, end = ('\r', '') if self.tty else ('', '\n')

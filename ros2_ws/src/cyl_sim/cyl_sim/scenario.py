@@ -148,6 +148,14 @@ def scenario_key(key: str):
     return SCENARIO_PARAMETERS[key]
 
 
+def config_value(config: dict, key: str):
+    """Return the value of the dotted ``key`` in a scenario mapping (KeyError when it has none)."""
+    node = config
+    for name in key.split('.'):
+        node = node[name]
+    return node
+
+
 def parse_setting(text: str) -> tuple:
     """
     Return (key, value) of ``KEY=VALUE``: a dotted scenario key and a YAML value.

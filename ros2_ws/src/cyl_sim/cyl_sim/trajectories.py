@@ -35,16 +35,26 @@ class SumOfSines:
 
     def sample(self, t: float):
         """(q_d, dq_d, ddq_d) at time t [s]."""
-        q, dq, ddq = self.offset, None, None
-        for term in self.terms:
-            angle = term.frequency * t + term.phase
-            s, c = math.sin(angle), math.cos(angle)
-            q = q + term.amplitude * s
-            velocity = term.amplitude * (term.frequency * c)
-            acceleration = term.amplitude * (-(term.frequency**2) * s)
-            dq = velocity if dq is None else dq + velocity
-            ddq = acceleration if ddq is None else ddq + acceleration
-        return q, dq, ddq
+        return _sines(self.offset, self.terms, t, math.sin, math.cos)
+
+
+def _sines(offset, terms, t: float, sin, cos) -> tuple:
+    """
+    Return offset + sum_i A_i sin(w_i t + phi_i) and its first two time derivatives.
+
+    ``terms`` are ``SineTerm``; ``sin`` and ``cos`` are math's for vectors, numpy's when the
+    frequencies and phases are arrays (a batch's columns).
+    """
+    q, dq, ddq = offset, None, None
+    for term in terms:
+        angle = term.frequency * t + term.phase
+        s, c = sin(angle), cos(angle)
+        q = q + term.amplitude * s
+        velocity = term.amplitude * (term.frequency * c)
+        acceleration = term.amplitude * (-(term.frequency**2) * s)
+        dq = velocity if dq is None else dq + velocity
+        ddq = acceleration if ddq is None else ddq + acceleration
+    return q, dq, ddq
 
 
 def sinusoid(offset, amplitude, frequency: float = 1.0, phase: float = 0.0) -> SumOfSines:
@@ -98,26 +108,14 @@ class _StackedSumOfSines:
             return np.stack(values, axis=-1)[..., index]
 
         self.offset = columns([t.offset for t in distinct])
-        self.terms = [
-            (
-                columns([t.terms[i].amplitude for t in distinct]),
-                columns([t.terms[i].frequency for t in distinct]),
-                columns([t.terms[i].phase for t in distinct]),
-            )
+        self.terms = [  # SineTerm of (3, B) amplitudes and (B,) frequencies and phases
+            SineTerm(*(columns([getattr(t.terms[i], name) for t in distinct])
+                       for name in ('amplitude', 'frequency', 'phase')))
             for i in range(len(distinct[0].terms))
         ]
 
     def sample(self, t: float):
-        q, dq, ddq = self.offset, None, None
-        for amplitude, frequency, phase in self.terms:
-            angle = frequency * t + phase
-            s, c = np.sin(angle), np.cos(angle)
-            q = q + amplitude * s
-            velocity = amplitude * (frequency * c)
-            acceleration = amplitude * (-(frequency**2) * s)
-            dq = velocity if dq is None else dq + velocity
-            ddq = acceleration if ddq is None else ddq + acceleration
-        return q, dq, ddq
+        return _sines(self.offset, self.terms, t, np.sin, np.cos)
 
 
 class _Gathered:
