@@ -111,11 +111,19 @@ DESCRIPTIONS = {
     'study_speedup_2_workers': 'study_runs_per_s_2_workers / study_runs_per_s_1_worker (runs '
                                'alternated)',
     'study_batch_task_runs_per_s': 'one batch-engine task of the study (its chunk of samples x '
-                                   'robust in every mode, PID, computed torque and FOPID), in '
-                                   'process: runs per wall s',
+                                   'every controller: robust in every mode, PID, computed '
+                                   'torque, FOPID and adaptive optimal), in process: runs per '
+                                   'wall s',
     'study_steal_fraction_2_workers': 'CPU time the host of the virtual machine took (steal) '
                                       'during the 2-worker study, as a fraction of all CPUs x '
                                       'wall time',
+    'study_host_capacity_2_processes': 'the work two plain processes get from the CPUs at once, '
+                                       'in units of one process alone (a batch task of the '
+                                       'study in each; 2.0 on two free cores): the ceiling of '
+                                       'study_speedup_2_workers',
+    'study_speedup_of_host_capacity': 'study_speedup_2_workers / '
+                                      'study_host_capacity_2_processes, per repeat: the share '
+                                      'of the host ceiling the 2-worker study reaches',
     'study_varied_batch_task_runs_per_s': 'the same with friction, disturbance amplitude and '
                                           'reference frequency drawn per sample too (each '
                                           'instance its own scenario): runs per wall s',
@@ -418,7 +426,49 @@ VARIED_DISTRIBUTIONS = {
 }
 
 
+_START = None  # a pool process's barrier (set by its initializer)
+
+
+def _share_start(barrier) -> None:
+    global _START
+    _START = barrier
+
+
+def _timed_task(base_config, task, together: bool) -> float:
+    """
+    Return the wall time of ``study.run_task`` on ``task`` in this pool process [s].
+
+    ``together``: start with the other process, each taking one task (the barrier holds the first
+    until the second arrives).
+    """
+    from cyl_control.study import run_task
+
+    if together:
+        _START.wait()
+    started = time.perf_counter()
+    run_task(base_config, task)
+    return time.perf_counter() - started
+
+
+def host_capacity(pool, base_config, task) -> float:
+    """
+    Return how many processes' worth of work the CPUs give two processes at once.
+
+    ``task`` runs once alone in one of ``pool``'s two processes, then once in each at the same
+    time: the sum of the two processes' speeds over the speed alone. 2.0 on two free cores; less
+    when the cores share a physical core or the host takes their time. No study on two workers
+    can scale beyond it.
+    """
+    alone = pool.submit(_timed_task, base_config, task, False).result()
+    together = [f.result() for f in [pool.submit(_timed_task, base_config, task, True)
+                                     for _ in range(2)]]
+    return sum(alone / seconds for seconds in together)
+
+
 def bench_study(args, results, samples):
+    from concurrent.futures import ProcessPoolExecutor
+    import multiprocessing
+
     from cyl_control.study import make_spec, run_task, Task
     from cyl_control.study_cluster import run_study, study_client
 
@@ -432,13 +482,20 @@ def bench_study(args, results, samples):
     spec = make_spec(data)
     tasks = spec.tasks()
     warm = make_spec(data | {'samples': 2, 'set': {'duration': 0.01}, 'batch_min': 1})
-    throughput, stolen = {1: [], 2: []}, {1: [], 2: []}
+    throughput, stolen, capacity = {1: [], 2: []}, {1: [], 2: []}, []
+    probe = tasks[0]
+    spawn = multiprocessing.get_context('spawn')
+    pool = ProcessPoolExecutor(2, spawn, initializer=_share_start, initargs=(spawn.Barrier(2),))
     # both clusters up at once and their runs alternated: the host's speed drifts over minutes
-    with study_client(workers=1) as one_worker, study_client(workers=2) as two_workers:
+    with pool, study_client(workers=1) as one_worker, study_client(workers=2) as two_workers:
         clients = {1: one_worker, 2: two_workers}
         for client in clients.values():
             run_study(warm, warm.tasks(), client)  # the workers' imports, first calls
+        host_capacity(pool, spec.base_config, probe)  # both processes' imports, first calls
         for r in range(args.repeats):
+            capacity.append(host_capacity(pool, spec.base_config, probe))
+            say(f'study {r + 1}/{args.repeats}: two processes at once get '
+                f'{capacity[-1]:.2f}x the work of one from the CPUs')
             for workers, client in clients.items():
                 steal = psutil.cpu_times().steal
                 started = time.perf_counter()
@@ -470,6 +527,9 @@ def bench_study(args, results, samples):
     results['study_runs_per_s_2_workers'] = two
     results['study_speedup_2_workers'] = two / one
     results['study_steal_fraction_2_workers'] = median(stolen[2])
+    results['study_host_capacity_2_processes'] = median(capacity)
+    results['study_speedup_of_host_capacity'] = median(
+        (b / a) / c for a, b, c in zip(throughput[1], throughput[2], capacity))
     results['study_batch_task_runs_per_s'] = median(in_task['batch'])
     results['study_offline_task_runs_per_s'] = median(in_task['offline'])
     results['study_varied_batch_task_runs_per_s'] = median(in_task['varied_batch'])
@@ -484,6 +544,7 @@ def bench_study(args, results, samples):
     }
     samples['study_runs_per_s'] = {'1_worker': throughput[1], '2_workers': throughput[2]}
     samples['study_steal_fraction'] = {'1_worker': stolen[1], '2_workers': stolen[2]}
+    samples['study_host_capacity_2_processes'] = capacity
     samples['study_task_runs_per_s'] = in_task
 
 
@@ -1170,6 +1231,8 @@ def flat_rows(results: dict) -> list:
         'study_offline_task_runs_per_s',
         'study_varied_batch_task_runs_per_s',
         'study_steal_fraction_2_workers',
+        'study_host_capacity_2_processes',
+        'study_speedup_of_host_capacity',
     ]
     for key in order:
         if key in results:

@@ -257,6 +257,11 @@ def test_every_batched_controller_is_its_scalar_law_per_column(scenario, name):
         'pid': [{'kp': 10.0}, {'kp': 20.0, 'ki': 0.0}, {'kd': 40.0}],
         'computed_torque': [{'kp': 100.0}, {'kd': 10.0, 'ki': 5.0}, {'k': 2.0}],
         'fopid': [{'kp': 10.0}, {'ki': 4.0, 'kd': 5.0}, {}],
+        'adaptive_optimal': [  # a Riccati solve at ticks 0 and 2
+            {'sigma': 0.0, 'riccati_period': 0.002},
+            {'adaptation_gain': 10.0, 'r': 0.5, 'riccati_period': 0.002},
+            {'q_position': 100.0, 'theta_max_ratio': 1.5, 'riccati_period': 0.002},
+        ],
     }[name]
     controllers = [make_controller(name, scenario, **params) for params in varied]
     batched = batch_controller(scenario, controllers)
@@ -360,7 +365,7 @@ def test_grid_sample_and_rows(scenario):
 @pytest.mark.parametrize(
     'instances, message',
     [
-        ([Instance(controller='adaptive_optimal')], 'batch engine runs robust, pid'),
+        ([Instance(controller='lqr')], 'batch engine runs robust, pid'),
         ([Instance(params={'k': -1.0})], 'parameter k must be >= 0'),
         ([Instance(mass_scale=0.0)], 'mass scales must be positive'),
         ([], 'at least one instance'),

@@ -186,6 +186,49 @@ def test_riccati_solution_is_scipy_s_and_falls_back_to_it(paper, monkeypatch):
     np.testing.assert_array_equal(P, solve_continuous_are(A, B, Q, R))
 
 
+def test_riccati_of_a_stack_is_each_system_s(paper, monkeypatch):
+    from cyl_control.controllers import adaptive_optimal
+    from scipy.linalg import solve_continuous_are
+
+    rng = np.random.default_rng(5)
+    scales = rng.uniform(0.2, 5.0, 6)
+    model = LumpedParameters(*np.multiply.outer(paper.nominal.linear_parameters(), scales),
+                             g=9.81)
+    q, dq = rng.uniform([-1, 0.1, 0], [1, 0.6, 0.5], (6, 3)).T, rng.normal(size=(3, 6))
+    A, B = linearised_error_dynamics(model, q, dq)
+    weights = rng.uniform(0.5, 2.0, 6)  # each system its own Q and R
+    Q = np.array([np.diag([1e4 * w] * 3 + [w] * 3) for w in weights])
+    R = np.array([0.1 * w * np.eye(3) for w in weights])
+    assert A.shape == (6, 6, 6) and B.shape == (6, 6, 3)
+    K, P = lqr_gain(A, B, Q, R)
+    for i in range(6):
+        one = LumpedParameters(*(paper.nominal.linear_parameters() * scales[i]), g=9.81)
+        A_i, B_i = linearised_error_dynamics(one, q[:, i], dq[:, i])
+        np.testing.assert_array_equal(A[i], A_i)
+        np.testing.assert_array_equal(B[i], B_i)
+        K_i, P_i = lqr_gain(A_i, B_i, Q[i], R[i])
+        np.testing.assert_allclose(P[i], P_i, rtol=1e-12, atol=1e-12 * np.abs(P_i).max())
+        np.testing.assert_allclose(K[i], K_i, rtol=1e-12, atol=1e-12 * np.abs(K_i).max())
+    # system 2's eigenvalues all made stable: not n of them, so its eigenvector P is refused;
+    # scipy's P for it, the others' unchanged
+    eig = np.linalg.eig
+
+    def corrupted(matrices):
+        values, vectors = eig(matrices)
+        values[2] = -np.abs(values[2].real)
+        return values, vectors
+
+    monkeypatch.setattr(np.linalg, 'eig', corrupted)
+    K_mixed, P_mixed = lqr_gain(A, B, Q, R)
+    for i in range(6):
+        if i == 2:
+            reference = solve_continuous_are(A[i], B[i], Q[i], R[i])
+            assert not np.array_equal(P[i], reference)  # else the fallback would not show
+            np.testing.assert_array_equal(P_mixed[i], reference)
+        else:
+            np.testing.assert_array_equal(P_mixed[i], P[i])
+
+
 def test_parameter_estimates_move_toward_the_true_values(excited):
     true = excited.plant.params.linear_parameters()
     initial_gap = np.linalg.norm(excited.nominal.linear_parameters() - true)

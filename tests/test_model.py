@@ -5,6 +5,7 @@ from cyl_sim.model import (
     Disturbances,
     gravity_vector,
     inertia_matrix,
+    LumpedParameters,
     Manipulator,
     ManipulatorParameters,
     regressor,
@@ -80,6 +81,28 @@ def test_regressor_is_linear_in_lumped_parameters():
             + gravity_vector(PARAMS)
         )
         assert np.allclose(regressor(PARAMS, q, dq, v, a) @ PARAMS.linear_parameters(), expected)
+
+
+def test_matrix_functions_give_a_batch_s_matrices_from_array_components():
+    q, dq, v, a = (RNG.normal(size=(3, 5)) for _ in range(4))
+    scales = RNG.uniform(0.5, 2.0, 5)
+    lumped = PARAMS.linear_parameters()
+    batch = LumpedParameters(*(np.multiply.outer(lumped, scales)), g=PARAMS.g)
+    matrices = {
+        'inertia': inertia_matrix(batch, q),
+        'coriolis': coriolis_matrix(batch, q, dq),
+        'regressor': regressor(batch, q, dq, v, a),
+    }
+    for i in range(5):
+        one = LumpedParameters(*(lumped * scales[i]), g=PARAMS.g)
+        expected = {
+            'inertia': inertia_matrix(one, q[:, i]),
+            'coriolis': coriolis_matrix(one, q[:, i], dq[:, i]),
+            'regressor': regressor(one, q[:, i], dq[:, i], v[:, i], a[:, i]),
+        }
+        for name, matrix in matrices.items():
+            assert matrix.shape == (5, 3, 3) and expected[name].shape == (3, 3)
+            np.testing.assert_array_equal(matrix[i], expected[name], err_msg=name)
 
 
 def test_rigid_body_torque_is_the_matrix_form_for_floats_and_batches():

@@ -49,7 +49,7 @@ SMALL = {
         'sensor.noise.velocity_std[0]': {'uniform': [0.0, 0.05]},
         'initial.q[1]': {'choice': [0.3, 0.3, 2.5]},
     },
-    'controllers': ['robust:sign', 'robust:linear', 'pid', 'fopid'],
+    'controllers': ['robust:sign', 'robust:linear', 'pid', 'fopid', 'adaptive_optimal'],
 }
 
 

@@ -4,18 +4,19 @@ Batch engine: many instances of one scenario's closed loop integrated together.
 The integration is vectorised over the batch. An instance is the batch's scenario with its own
 scenario settings (``settings``: dotted keys as ``cyl run --set``; any key but ``SHARED_KEYS``: the
 true masses, initial state, friction, disturbance, trajectory, design uncertainty, sensor and
-actuator saturation may differ per instance) or only its own true mass scale (``mass_scale``:
-J13, m2, m3 = scale x nominal), and its own controller constants (robust: mode, k, c, ...; pid,
-computed_torque and fopid: kp, ki, kd). Every instance runs exactly the tick sequence of the
-offline engine (``engine.run_offline``) on its own scenario: at t_k the controller's torque for
-(q_k, dq_k) and the desired at t_k (the state as the instance's sensor measures it), clamped to
-the plant's torque limits (``cyl_sim.safety.SafetyLimits``) and passed through the instance's
-actuator (delay, saturation), is held over [t_k, t_k+1) with RK4
-(``cyl_sim.integrator.rk4_joint_step``, ``substeps`` per period). A term every instance shares
-stays one value (the ``Sensor``, ``Actuator`` and trajectory of the scenario on (3, B) arrays); a
-term that differs is a (B,) or (3, B) array (``StackedDisturbances``, ``trajectories.stacked``,
-``StackedSensor``, ``stacked_actuator``). The results equal running each instance alone through
-the offline engine (tests/test_batch.py: every state to 1e-9).
+actuator saturation may differ per instance) or only its own true mass scale (``mass_scale``: J13,
+m2, m3 = scale x nominal), and its own controller constants (robust: mode, k, c, ...; pid,
+computed_torque and fopid: kp, ki, kd; adaptive_optimal: its weights, gains and bounds). Every
+instance runs exactly the tick sequence of the offline engine (``engine.run_offline``) on its own
+scenario: at t_k the controller's torque for (q_k, dq_k) and the desired at t_k (the state as the
+instance's sensor measures it), clamped to the plant's torque limits
+(``cyl_sim.safety.SafetyLimits``) and passed through the instance's actuator (delay, saturation),
+is held over [t_k, t_k+1) with RK4 (``cyl_sim.integrator.rk4_joint_step``, ``substeps`` per
+period). A term every instance shares stays one value (the ``Sensor``, ``Actuator`` and trajectory
+of the scenario on (3, B) arrays); a term that differs is a (B,) or (3, B) array
+(``StackedDisturbances``, ``trajectories.stacked``, ``StackedSensor``, ``stacked_actuator``). The
+results equal running each instance alone through the offline engine (tests/test_batch.py: every
+state to 1e-9).
 
 Arrays are joint-major: a batch state is (6, B) (q1..q3, dq1..dq3 rows), torques (3, B);
 per-instance constants are (B,) arrays broadcasting along the joint axis. The scalar modules' code
@@ -23,9 +24,10 @@ does the work wherever it is written for arrays: the plant is ``Manipulator.join
 with per-instance masses (``LumpedParameters`` of arrays), the robust law is
 ``RobustController.torque`` (written per component) with the derived constants of ``robust_bounds``
 (through ``from_scenario``), PID is ``PidController.torque``, computed torque
-``ComputedTorqueController.torque`` and FOPID ``FopidController.torque`` (instances of one set of
+``ComputedTorqueController.torque``, FOPID ``FopidController.torque`` (instances of one set of
 orders and memory together, their fractional terms one unit-gain operator per order on the 3 B
-error columns); all unchanged.
+error columns) and adaptive optimal ``AdaptiveOptimalController.torque`` (written on stacks of
+matrices: one Riccati solve per instance, (B, 3) estimates); all unchanged.
 
 Those axes stay inside the engine; what leaves it has the axes of ``engine.RunRecord``: with
 ``record=True`` the result's ``record`` is one RunRecord of the batch, signals (B, N+1, 3), and
@@ -63,6 +65,7 @@ from cyl_sim.sensing import stacked_sensor
 import numpy as np
 
 from .controllers import make_controller
+from .controllers.adaptive_optimal import AdaptiveOptimalController
 from .controllers.computed_torque import ComputedTorqueController
 from .controllers.fopid import FopidController
 from .controllers.pid import PidController
@@ -255,8 +258,20 @@ class BatchFopid(BatchController, FopidController):
         return _PerInstanceGains(unit, gains)
 
 
+class BatchAdaptiveOptimal(BatchController, AdaptiveOptimalController):
+    """
+    ``AdaptiveOptimalController`` (its ``torque``, written on stacks) with (B,) constants.
+
+    Its estimates are (B, 3), its gains (B, 3, 6): one Riccati solve per instance at the ticks of
+    the one ``riccati_period`` the instances share.
+    """
+
+    SHARED = ('riccati_period',)
+
+
 BATCH_CLASSES = {
-    cls.name: cls for cls in (BatchRobust, BatchPid, BatchComputedTorque, BatchFopid)
+    cls.name: cls
+    for cls in (BatchRobust, BatchPid, BatchComputedTorque, BatchFopid, BatchAdaptiveOptimal)
 }
 BATCH_CONTROLLERS = tuple(BATCH_CLASSES)
 

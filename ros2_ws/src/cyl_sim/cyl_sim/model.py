@@ -126,21 +126,45 @@ def inertia_diagonal(params: ManipulatorParameters, q) -> np.ndarray:
     return np.array([params.J13 + radial * q[1] ** 2, radial, params.m3])
 
 
+def _matrix(rows) -> np.ndarray:
+    """
+    Return the 3x3 matrix of ``rows`` (three rows of three entries).
+
+    Float entries give one (3, 3) matrix; (B,) arrays among them a batch's (B, 3, 3) matrices.
+    """
+    arrays = [value for row in rows for value in row if isinstance(value, np.ndarray)]
+    if not arrays:
+        return np.array(rows)
+    matrix = np.empty(np.broadcast(*arrays).shape + (3, 3))
+    for i, row in enumerate(rows):
+        for j, value in enumerate(row):
+            matrix[..., i, j] = value
+    return matrix
+
+
 def inertia_matrix(params: ManipulatorParameters, q) -> np.ndarray:
-    """M(q) of Eq. 31 [kg, kg m^2]."""
-    return np.diag(inertia_diagonal(params, q))
+    """
+    M(q) of Eq. 31 [kg, kg m^2].
+
+    As every matrix function here: the components of ``q`` (and of the other vectors) are floats
+    (one robot, a (3, 3) matrix) or (B,) arrays (a batch, (B, 3, 3) matrices).
+    """
+    radial = params.radial_mass
+    return _matrix([
+        [params.J13 + radial * q[1] ** 2, 0.0, 0.0],
+        [0.0, radial, 0.0],
+        [0.0, 0.0, params.m3],
+    ])
 
 
 def coriolis_matrix(params: ManipulatorParameters, q, dq) -> np.ndarray:
     """C(q, dq) of Eq. 32 (C dq are the Coriolis and centripetal forces)."""
     radial_q2 = params.radial_mass * q[1]
-    return np.array(
-        [
-            [radial_q2 * dq[1], radial_q2 * dq[0], 0.0],
-            [-radial_q2 * dq[0], 0.0, 0.0],
-            [0.0, 0.0, 0.0],
-        ]
-    )
+    return _matrix([
+        [radial_q2 * dq[1], radial_q2 * dq[0], 0.0],
+        [-radial_q2 * dq[0], 0.0, 0.0],
+        [0.0, 0.0, 0.0],
+    ])
 
 
 def gravity_vector(params: ManipulatorParameters, q=None) -> np.ndarray:
@@ -196,19 +220,21 @@ def external_disturbance(disturbances: Disturbances, t: float) -> np.ndarray:
 
 
 def regressor(params: ManipulatorParameters, q, dq, velocity, acceleration) -> np.ndarray:
-    """Y with M(q) a + C(q, dq) v + G(q) = Y theta for theta = [J13, m2 + 4 m3, m3] (3x3)."""
+    """
+    Y with M(q) a + C(q, dq) v + G(q) = Y theta for theta = [J13, m2 + 4 m3, m3].
+
+    (3, 3), or (B, 3, 3) for (B,) components (``inertia_matrix``).
+    """
     q2 = q[1]
-    return np.array(
+    return _matrix([
         [
-            [
-                acceleration[0],
-                q2**2 * acceleration[0] + q2 * (dq[1] * velocity[0] + dq[0] * velocity[1]),
-                0.0,
-            ],
-            [0.0, acceleration[1] - q2 * dq[0] * velocity[0], 0.0],
-            [0.0, 0.0, acceleration[2] - params.g],
-        ]
-    )
+            acceleration[0],
+            q2**2 * acceleration[0] + q2 * (dq[1] * velocity[0] + dq[0] * velocity[1]),
+            0.0,
+        ],
+        [0.0, acceleration[1] - q2 * dq[0] * velocity[0], 0.0],
+        [0.0, 0.0, acceleration[2] - params.g],
+    ])
 
 
 @dataclass(frozen=True)

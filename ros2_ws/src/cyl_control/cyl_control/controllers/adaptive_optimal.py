@@ -36,7 +36,7 @@ indistinguishable from a change of the m3 g gravity term the regressor carries.
 
 from __future__ import annotations
 
-from cyl_sim.model import coriolis_matrix, inertia_matrix, LumpedParameters, regressor
+from cyl_sim.model import coriolis_matrix, inertia_diagonal, LumpedParameters, regressor
 import numpy as np
 
 from .base import Controller, controller_schema
@@ -46,57 +46,100 @@ from .base import Controller, controller_schema
 CARE_TOLERANCE = 1e-9
 
 
+def _transposed(matrices):
+    """Return the transposes of a matrix or of a stack of them (the last two axes)."""
+    return np.swapaxes(matrices, -1, -2)
+
+
+def _times(matrices, vectors):
+    """Return M v of a matrix and a vector, or of stacks of them ((..., n, m) and (..., m))."""
+    if vectors.ndim == 1:
+        return matrices @ vectors
+    return (matrices @ vectors[..., None])[..., 0]
+
+
+def _diagonal(entries):
+    """Return the diagonal matrix of ``entries`` (..., n) [(..., n, n)]."""
+    entries = np.asarray(entries, dtype=float)
+    n = entries.shape[-1]
+    matrix = np.zeros(entries.shape + (n,))
+    matrix[..., range(n), range(n)] = entries
+    return matrix
+
+
 def lqr_gain(A, B, Q, R):
     """
-    Return (K, P) of the continuous-time LQR.
+    Return (K, P) of the continuous-time LQR, of one system or of a stack of them.
 
     P solves A'P + PA - P B R^-1 B' P + Q = 0, K = R^-1 B' P. P = X2 X1^-1 from the eigenvectors
     [X1; X2] of the Hamiltonian [[A, -B R^-1 B'], [-Q, -A']] whose eigenvalues lie in the open
     left half-plane (about 0.15 ms for the 6-state model, against 1.3 ms for scipy's Schur-based
     ``solve_continuous_are``); when those eigenvectors do not give a P of residual below
     ``CARE_TOLERANCE`` |Q| (a defective Hamiltonian, say), scipy's solver gives it.
+
+    A (..., n, n), B (..., n, m), Q (..., n, n), R (..., m, m): one system, or a stack of them
+    along the same leading axes, each solved alone as here.
     """
-    n = A.shape[0]
-    G = B @ np.linalg.solve(R, B.T)
-    P = None
-    eigenvalues, vectors = np.linalg.eig(np.block([[A, -G], [-Q, -A.T]]))
-    stable = vectors[:, eigenvalues.real < 0.0]
-    if stable.shape[1] == n:
-        X1, X2 = stable[:n], stable[n:]
-        with np.errstate(all='ignore'):
-            candidate = np.linalg.solve(X1.T, X2.T).T.real
-        candidate = 0.5 * (candidate + candidate.T)
-        residual = A.T @ candidate + candidate @ A - candidate @ G @ candidate + Q
-        if np.all(np.isfinite(residual)) and (
-            np.abs(residual).max() <= CARE_TOLERANCE * np.abs(Q).max()
-        ):
-            P = candidate
-    if P is None:
+    n, stack = A.shape[-1], A.shape[:-2]
+    G = B @ np.linalg.solve(R, _transposed(B))
+    eigenvalues, vectors = np.linalg.eig(
+        np.concatenate([np.concatenate([A, -G], -1), np.concatenate([-Q, -_transposed(A)], -1)],
+                       -2)
+    )
+    stable = eigenvalues.real < 0.0
+    # the stable eigenvectors, in their order among all (an argsort that keeps ties in order)
+    chosen = np.argsort(~stable, axis=-1, kind='stable')[..., None, :n]
+    X = np.take_along_axis(vectors, chosen, axis=-1)
+    with np.errstate(all='ignore'):
+        try:
+            P = _transposed(np.linalg.solve(_transposed(X[..., :n, :]),
+                                            _transposed(X[..., n:, :]))).real
+        except np.linalg.LinAlgError:  # a singular X1 in the stack: scipy's for every one
+            P = np.full(stack + (n, n), np.nan)
+        P = 0.5 * (P + _transposed(P))
+        residual = _transposed(A) @ P + P @ A - P @ G @ P + Q
+    worst = np.abs(residual).max(axis=(-2, -1))  # NaN when not finite: then not accepted
+    accepted = (np.count_nonzero(stable, axis=-1) == n) & (
+        worst <= CARE_TOLERANCE * np.abs(Q).max(axis=(-2, -1))
+    )
+    if not np.all(accepted):
         from scipy.linalg import solve_continuous_are  # imported on first use: quick start-up
 
-        P = solve_continuous_are(A, B, Q, R)
-    return np.linalg.solve(R, B.T @ P), P
+        for index in zip(*np.nonzero(~accepted)) if stack else [()]:
+            P[index] = solve_continuous_are(A[index], B[index], Q[index], R[index])
+    return np.linalg.solve(R, _transposed(B) @ P), P
 
 
 def linearised_error_dynamics(params, q, dq):
     """
     Return (A, B) of the error dynamics of the model ``params``.
 
-    The dynamics are linearised along the measured (q, dq).
+    The dynamics are linearised along the measured (q, dq): A (6, 6) and B (6, 3), or (B, 6, 6)
+    and (B, 6, 3) for a batch (``params``, ``q`` and ``dq`` of (B,) components).
     """
-    inverse_inertia = np.linalg.inv(inertia_matrix(params, q))
-    A = np.zeros((6, 6))
-    A[:3, 3:] = np.eye(3)
-    A[3:, 3:] = -inverse_inertia @ coriolis_matrix(params, q, dq)
-    B = np.vstack([np.zeros((3, 3)), inverse_inertia])
+    inverse_inertia = 1.0 / inertia_diagonal(params, q)  # M is diagonal
+    coriolis = coriolis_matrix(params, q, dq)
+    A = np.zeros(coriolis.shape[:-2] + (6, 6))
+    A[..., range(3), range(3, 6)] = 1.0
+    A[..., 3:, 3:] = -np.moveaxis(inverse_inertia, 0, -1)[..., None] * coriolis
+    B = np.zeros(coriolis.shape[:-2] + (6, 3))
+    for i in range(3):
+        B[..., 3 + i, i] = inverse_inertia[i]
     return A, B
+
+
+def _column(value):
+    """Return a constant (a float, or (B,) values) broadcasting along the joints of vectors."""
+    return value if np.ndim(value) == 0 else np.asarray(value, dtype=float)[:, None]
 
 
 class AdaptiveOptimalController(Controller):
     """
     LQR feedback re-solved on the estimated model, with gradient estimation of theta.
 
-    See the module docstring.
+    See the module docstring. The law is written on stacks: one robot's vectors are (3,) and
+    matrices (3, 3); a batch's constants are (B,) arrays and its vectors (B, 3), the transposes of
+    the (3, B) signals it takes and returns (``batch.BatchAdaptiveOptimal``).
     """
 
     name = 'adaptive_optimal'
@@ -104,37 +147,46 @@ class AdaptiveOptimalController(Controller):
 
     def __init__(self, scenario, params):
         super().__init__(scenario, params)
-        self.Q = np.diag([params.q_position] * 3 + [params.q_velocity] * 3)
-        self.R = params.r * np.eye(3)
+        self.Q = _diagonal(np.stack([params.q_position] * 3 + [params.q_velocity] * 3, -1))
+        self.R = np.multiply.outer(params.r, np.eye(3))
         self.resolve_every = max(1, round(params.riccati_period / self.period))
         theta0 = self.nominal.linear_parameters()
-        self.theta_bounds = (params.theta_min_ratio * theta0, params.theta_max_ratio * theta0)
-        self.prior = theta0
+        self.theta_bounds = tuple(np.multiply.outer(ratio, theta0)
+                                  for ratio in (params.theta_min_ratio, params.theta_max_ratio))
+        self.prior = np.broadcast_to(theta0, self.theta_bounds[0].shape)
+        self._leakage_rate = _column(params.sigma)
+        self._step_gain = self.period * _column(params.adaptation_gain)
         self.reset()
 
     def reset(self) -> None:
-        self.theta = self.nominal.linear_parameters()
+        self.theta = self.prior.copy()
         self.ticks = 0
         self.gain = self.slope = None
 
     def estimated_parameters(self) -> LumpedParameters:
         """Return the model with the current estimates theta_hat."""
-        return LumpedParameters(*self.theta, g=self.nominal.g)
+        return LumpedParameters(*self.theta.T, g=self.nominal.g)
 
     def torque(self, t, q, dq, q_d, dq_d, ddq_d):
+        q, dq, q_d, dq_d, ddq_d = q.T, dq.T, q_d.T, dq_d.T, ddq_d.T
         model = self.estimated_parameters()
         if self.ticks % self.resolve_every == 0:
-            self.gain, _ = lqr_gain(*linearised_error_dynamics(model, q, dq), self.Q, self.R)
-            self.slope = np.linalg.solve(self.gain[:, 3:], self.gain[:, :3])  # L = K_d^-1 K_p
+            self.gain, _ = lqr_gain(
+                *linearised_error_dynamics(model, q.T, dq.T), self.Q, self.R
+            )
+            # L = K_d^-1 K_p
+            self.slope = np.linalg.solve(self.gain[..., 3:], self.gain[..., :3])
         self.ticks += 1
         slope = self.slope
         position_error, velocity_error = q - q_d, dq - dq_d
-        dq_r = dq_d - slope @ position_error
-        ddq_r = ddq_d - slope @ velocity_error
-        Y = regressor(model, q, dq, dq_r, ddq_r)
-        tau = Y @ self.theta - self.gain @ np.concatenate([position_error, velocity_error])
+        dq_r = dq_d - _times(slope, position_error)
+        ddq_r = ddq_d - _times(slope, velocity_error)
+        Y = regressor(model, q.T, dq.T, dq_r.T, ddq_r.T)
+        tau = _times(Y, self.theta) - _times(
+            self.gain, np.concatenate([position_error, velocity_error], -1)
+        )
         s = dq - dq_r
-        leakage = self.params.sigma * (self.theta - self.prior)
-        step = self.period * self.params.adaptation_gain * (Y.T @ s + leakage)
+        leakage = self._leakage_rate * (self.theta - self.prior)
+        step = self._step_gain * (_times(_transposed(Y), s) + leakage)
         self.theta = np.clip(self.theta - step, *self.theta_bounds)
-        return tau
+        return tau.T
