@@ -187,7 +187,6 @@ def test_riccati_solution_is_scipy_s_and_falls_back_to_it(paper, monkeypatch):
 
 
 def test_riccati_of_a_stack_is_each_system_s(paper, monkeypatch):
-    from cyl_control.controllers import adaptive_optimal
     from scipy.linalg import solve_continuous_are
 
     rng = np.random.default_rng(5)

@@ -357,16 +357,29 @@ def test_a_pair_whose_controller_refuses_its_sample_leaves_the_rest_batched():
     assert len(rest) == 6 and all(r['status'] == 'ok' and r['engine'] == 'batch' for r in rest)
 
 
-def test_the_memory_estimate_counts_a_batch_task_s_noise_draws():
-    from cyl_control.study_cluster import estimate
+@pytest.mark.parametrize('controllers, distributions', [
+    (['robust:sign', 'pid'], {}),
+    (['pid'], {'sensor.noise.seed': {'integers': [0, 1000]}}),  # each sample its own draws
+    ([{'controller': 'fopid', 'gl_form': 'exact'}], {}),  # a history that grows with the run
+    (['adaptive_optimal', {'controller': 'fopid', 'memory': 0.5}], {}),
+])
+def test_the_memory_estimate_bounds_a_batch_task_s_traced_peak(controllers, distributions):
+    import tracemalloc
 
-    data = {'name': 'noise', 'samples': 8, 'chunk': 8, 'batch_min': 2, 'set': {'duration': 1.0},
-            'distributions': {'sensor.noise.seed': {'integers': [0, 1000]}},
-            'controllers': ['pid']}
-    noisy = make_spec(data | {'set': data['set'] | {'sensor.noise.enabled': True}})
-    quiet = make_spec(data)
-    (task,) = noisy.tasks()
+    from cyl_control.study_cluster import estimate, ROW_BYTES, WORKER_BYTES
+
+    spec = make_spec({'name': 'memory', 'samples': 16, 'chunk': 16, 'batch_min': 2,
+                      'set': {'duration': 1.0, 'sensor.noise.enabled': bool(distributions)},
+                      'controllers': controllers,
+                      'distributions': {'true_mass_scale': {'uniform': [0.8, 1.2]}}
+                      | distributions})
+    (task,) = spec.tasks()
     assert task.engine == 'batch'
-    ticks = 1001
-    extra = estimate(noisy, noisy.tasks(), 1).memory - estimate(quiet, quiet.tasks(), 1).memory
-    assert extra == 2 * 48 * ticks * 8  # the draws of eight seeds, and their copy
+    announced = estimate(spec, [task], 1).memory - WORKER_BYTES - ROW_BYTES * spec.runs
+    tracemalloc.start()
+    try:
+        run_task(spec.base_config, task)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert peak <= announced <= 2 * peak, (peak, announced)

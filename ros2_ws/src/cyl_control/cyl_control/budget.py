@@ -2,17 +2,18 @@
 Check the memory a run or a sweep needs before it starts, against a budget.
 
 The needs are measured costs (tracemalloc peaks on the paper scenario, rounded up): the offline
-engine keeps about 1.24 kB per control tick while it runs; a run through the graph keeps its
-collector's arrays and then reads its bag back (deserialised messages, three per tick); the batch
-engine streams its metrics, about 1.7 kB per instance. The budget is ``CYL_MEMORY_BUDGET`` (bytes,
-or with a K, M or G suffix), by default half of this machine's memory. A need above it is refused
-with a ``BudgetError``: one line naming the need, the budget and how to raise it.
+engine keeps about 1.45 kB per control tick while it runs (1.54 kB with FOPID's exact sums); a run
+through the graph keeps its collector's arrays and then reads its bag back (deserialised messages,
+three per tick); the batch engine streams its metrics, about 2.3 kB per robust instance (a study
+measures its own batch tasks, ``study_cluster.estimate``). The budget is ``CYL_MEMORY_BUDGET``
+(bytes, or with a K, M or G suffix), by default half of this machine's memory. A need above it is
+refused with a ``BudgetError``: one line naming the need, the budget and how to raise it.
 """
 import os
 
-OFFLINE_BYTES_PER_TICK = 1300  #: run_offline's peak per control tick [bytes]
+OFFLINE_BYTES_PER_TICK = 1700  #: run_offline's peak per control tick [bytes]
 GRAPH_BYTES_PER_TICK = 4000  #: a recorded or collected graph run, bag read back [bytes per tick]
-BATCH_BYTES_PER_INSTANCE = 2000  #: the batch engine's streamed instance [bytes]
+BATCH_BYTES_PER_INSTANCE = 3000  #: the batch engine's streamed robust instance [bytes]
 BUDGET_VARIABLE = 'CYL_MEMORY_BUDGET'
 _SUFFIXES = {'K': 1 << 10, 'M': 1 << 20, 'G': 1 << 30}
 
@@ -60,7 +61,7 @@ def check_run(scenario, offline: bool) -> None:
 
 
 def check_sweep(instances: int) -> None:
-    """Check a sweep of ``instances`` runs (the batch engine streams their metrics)."""
+    """Check a sweep of ``instances`` robust runs (the batch engine streams their metrics)."""
     check(instances * BATCH_BYTES_PER_INSTANCE, f'a sweep of {instances} instances')
 
 

@@ -21,6 +21,7 @@ Two streaming forms compute that sum:
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -72,11 +73,27 @@ def weight_error(alpha: float, first: int, last: int, rates, coefficients) -> fl
     return total
 
 
+@functools.lru_cache(maxsize=64)
+def fitted_weights(alpha: float, window: int, horizon: int) -> tuple:
+    """
+    Return (rates, coefficients, l1 error) of ``exponential_fit`` for lags [window, horizon).
+
+    Computed once per (alpha, window, horizon) in a process: every FOPID of one set of orders
+    and run length shares it (a batch builds one per instance). The arrays are read-only.
+    """
+    rates, coefficients = exponential_fit(alpha, window, horizon)
+    error = weight_error(alpha, window, horizon, rates, coefficients)
+    for array in (rates, coefficients):
+        array.setflags(write=False)
+    return rates, coefficients, error
+
+
 class GrunwaldLetnikov:
     """
     Streaming D^alpha of a vector signal sampled every ``step`` seconds, the exact GL sum.
 
-    ``update(x_k)`` returns D^alpha x(t_k).
+    ``update(x_k)`` returns D^alpha x(t_k). With the whole history kept (``memory`` None) it holds
+    ``capacity`` samples, doubled whenever they are used up.
     """
 
     def __init__(
@@ -134,9 +151,13 @@ class GrunwaldLetnikovSum:
     ``update`` and ``reset``.
     """
 
-    def __init__(self, orders, gains, step: float, width: int, memory: int | None = None):
+    def __init__(
+        self, orders, gains, step: float, width: int, memory: int | None = None,
+        capacity: int = 1024,
+    ):
         self.orders, self.gains = tuple(map(float, orders)), tuple(map(float, gains))
-        self._operators = [GrunwaldLetnikov(a, step, width, memory) for a in self.orders]
+        self._operators = [GrunwaldLetnikov(a, step, width, memory, capacity)
+                           for a in self.orders]
 
     def reset(self) -> None:
         for operator in self._operators:
@@ -185,10 +206,8 @@ class FastGrunwaldLetnikov:
         for alpha, gain in zip(self.orders, self.gains):
             scale = gain * step**-alpha
             newest_first += scale * grunwald_letnikov_weights(alpha, window)
-            fitted_rates, fitted = exponential_fit(alpha, window, self.horizon)
-            self.weight_errors.append(
-                weight_error(alpha, window, self.horizon, fitted_rates, fitted)
-            )
+            fitted_rates, fitted, error = fitted_weights(alpha, window, self.horizon)
+            self.weight_errors.append(error)
             rates.append(fitted_rates)
             coefficients.append(scale * fitted)
         self._newest_last = newest_first[::-1].copy()

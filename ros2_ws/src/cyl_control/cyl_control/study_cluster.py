@@ -13,7 +13,7 @@ every controller here before the study starts, for the announcement of its time 
 from __future__ import annotations
 
 import contextlib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import logging
 import os
 import signal
@@ -30,6 +30,8 @@ from .study import ordered_rows, run_task
 
 #: ticks timed per controller for the estimate (and the batch engine's chunk)
 CALIBRATION_TICKS = 200
+#: a batch task's traced peak, times this: the same run's peaks differ by a few per cent
+PEAK_MARGIN = 1.1
 #: a table row kept by the client, generously [bytes]
 ROW_BYTES = 4000
 #: a Dask worker process before its first task [bytes] (resident size measured: ~110 MB)
@@ -94,17 +96,25 @@ def _duration(seconds: float) -> str:
     return f'{seconds / 60:.0f} min' if seconds < 7200 else f'{seconds / 3600:.1f} h'
 
 
+def _calibration_scenario(spec, ticks: int):
+    """Return the spec's base scenario shortened to ``ticks`` control periods."""
+    period = spec.base_config['control_period']
+    return build_scenario(merge_config(spec.base_config, {'duration': ticks * period}))
+
+
+def _chunk_instances(spec, entries) -> list:
+    """Return the instances of a full batch task: ``entries`` x ``spec.chunk`` samples."""
+    return [batch.Instance(None, e.name, e.params) for e in entries] * spec.chunk
+
+
 def _seconds_per_tick(spec, entries, engine: str) -> float:
     """Time ``CALIBRATION_TICKS`` ticks of ``entries`` (a batch chunk of them, or one run each)."""
-    config = merge_config(spec.base_config, {'duration': CALIBRATION_TICKS
-                                             * spec.base_config['control_period']})
-    scenario = build_scenario(config)
+    scenario = _calibration_scenario(spec, CALIBRATION_TICKS)
     seconds = []
     for _ in range(2):  # the second, without the first calls' set-up
         started = time.perf_counter()
         if engine == 'batch':
-            instances = [batch.Instance(None, e.name, e.params) for e in entries] * spec.chunk
-            batch.run_batch(scenario, instances)
+            batch.run_batch(scenario, _chunk_instances(spec, entries))
         else:
             for entry in entries:
                 run_offline(scenario, make_controller(entry.name, scenario, **entry.params))
@@ -112,16 +122,40 @@ def _seconds_per_tick(spec, entries, engine: str) -> float:
     return seconds[-1] / CALIBRATION_TICKS
 
 
-def _noise_bytes(spec, task, ticks: int) -> int:
+def _batch_peak_bytes(spec, task, ticks: int) -> float:
     """
-    Return at most the sensor noise draws of a batch task hold [bytes].
+    Return the peak memory of the batch ``task`` over ``ticks`` ticks [bytes].
 
-    ``StackedSensor`` keeps 2 x 3 draws per tick of each distinct seed; taken as one seed per
-    sample when a sample's sensor noise is on.
+    The task runs (``run_task``, its samples' own scenarios) for half of ``CALIBRATION_TICKS``
+    twice, then for all of them, traced by ``tracemalloc``. The peak is extrapolated as affine in
+    the ticks from the last two, so that what grows with the run (sensor noise draws, an exact
+    fractional sum's history) and what does not (scenarios, tables, a Riccati solve's stacks) are
+    both measured; what the first run allocated once (caches) is added, and ``PEAK_MARGIN`` for
+    what the cyclic garbage collector's timing moves a peak by.
     """
-    enabled = spec.base_config['sensor']['noise']['enabled']
-    noisy = any(dict(s.settings).get('sensor.noise.enabled', enabled) for s in task.samples)
-    return 2 * 6 * 8 * ticks * len(task.samples) if noisy else 0  # the draws and a copy
+    import tracemalloc
+
+    counts, peaks = (CALIBRATION_TICKS // 2,) * 2 + (CALIBRATION_TICKS,), []
+    # the samples without a duration of their own: the calibration's is the one run
+    samples = tuple(replace(s, settings=tuple((k, v) for k, v in s.settings if k != 'duration'))
+                    for s in task.samples)
+    started = not tracemalloc.is_tracing()
+    if started:
+        tracemalloc.start()
+    try:
+        for count in counts:
+            config = merge_config(spec.base_config,
+                                  {'duration': count * spec.base_config['control_period']})
+            before = tracemalloc.get_traced_memory()[0]
+            tracemalloc.reset_peak()
+            run_task(config, replace(task, samples=samples))
+            peaks.append(tracemalloc.get_traced_memory()[1] - before)
+    finally:
+        if started:
+            tracemalloc.stop()
+    once, half, whole = peaks
+    per_tick = max(0.0, (whole - half) / (counts[2] - counts[1]))
+    return PEAK_MARGIN * (whole + per_tick * max(0, ticks - counts[2]) + max(0, once - half))
 
 
 def estimate(spec, tasks: list, workers: int) -> Estimate:
@@ -135,9 +169,9 @@ def estimate(spec, tasks: list, workers: int) -> Estimate:
             per_tick[key] = _seconds_per_tick(spec, task.controllers, task.engine)
         if task.engine == 'offline':
             largest = max(largest, budget.OFFLINE_BYTES_PER_TICK * ticks)
-        else:
-            largest = max(largest, budget.BATCH_BYTES_PER_INSTANCE * task.runs
-                          + _noise_bytes(spec, task, ticks))
+    batched = [task for task in tasks if task.engine == 'batch']
+    if batched:  # the batch task of the most runs, measured
+        largest = max(largest, _batch_peak_bytes(spec, max(batched, key=lambda t: t.runs), ticks))
     # an offline task: one run per sample; a batch: its tick costs about the same up to its chunk
     task_seconds = tuple(
         ticks * per_tick[key] * (len(task.samples) if task.engine == 'offline' else 1)

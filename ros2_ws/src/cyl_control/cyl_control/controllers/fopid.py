@@ -55,7 +55,7 @@ class FopidController(Controller):
         )
         if fast:
             return FastGrunwaldLetnikov(orders, gains, self.period, width, memory, 2 * ticks)
-        return GrunwaldLetnikovSum(orders, gains, self.period, width, memory)
+        return GrunwaldLetnikovSum(orders, gains, self.period, width, memory, capacity=ticks)
 
     def _caputo_responses(self, count):
         """Tabulate D^mu 1 and D^mu t for ``count`` ticks (``polynomial_responses``)."""
