@@ -358,10 +358,11 @@ def test_a_pair_whose_controller_refuses_its_sample_leaves_the_rest_batched():
 
 
 @pytest.mark.parametrize('controllers, distributions', [
-    (['robust:sign', 'pid'], {}),
+    (['robust:sign', 'pid', 'computed_torque'], {}),
     (['pid'], {'sensor.noise.seed': {'integers': [0, 1000]}}),  # each sample its own draws
-    ([{'controller': 'fopid', 'gl_form': 'exact'}], {}),  # a history that grows with the run
-    (['adaptive_optimal', {'controller': 'fopid', 'memory': 0.5}], {}),
+    ([{'controller': 'fopid', 'gl_form': 'exact'}], {}),  # a history of the whole run
+    (['adaptive_optimal', {'controller': 'fopid', 'memory': 0.5}], {}),  # a ring of 500 samples
+    ([{'controller': 'fopid', 'memory': 0.0}], {}),  # the fast form's exponentials only
 ])
 def test_the_memory_estimate_bounds_a_batch_task_s_traced_peak(controllers, distributions):
     import tracemalloc
@@ -382,4 +383,4 @@ def test_the_memory_estimate_bounds_a_batch_task_s_traced_peak(controllers, dist
         peak = tracemalloc.get_traced_memory()[1]
     finally:
         tracemalloc.stop()
-    assert peak <= announced <= 2 * peak, (peak, announced)
+    assert peak <= announced <= 3 * peak, (peak, announced)

@@ -14,6 +14,12 @@ import os
 OFFLINE_BYTES_PER_TICK = 1700  #: run_offline's peak per control tick [bytes]
 GRAPH_BYTES_PER_TICK = 4000  #: a recorded or collected graph run, bag read back [bytes per tick]
 BATCH_BYTES_PER_INSTANCE = 3000  #: the batch engine's streamed robust instance [bytes]
+#: a study's batch instance: its own scenario and scalar controller besides the streamed state
+#: (traced: 8 kB for robust, PID, computed torque, adaptive optimal) [bytes]
+STUDY_INSTANCE_BYTES = 16000
+#: a study's batch instance keeps its controller's arrays (``Controller.state_bytes``) this many
+#: times: the scalar controller's, its columns of the batched one's, and transients
+STATE_COPIES = 3
 BUDGET_VARIABLE = 'CYL_MEMORY_BUDGET'
 _SUFFIXES = {'K': 1 << 10, 'M': 1 << 20, 'G': 1 << 30}
 

@@ -13,7 +13,7 @@ every controller here before the study starts, for the announcement of its time 
 from __future__ import annotations
 
 import contextlib
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 import logging
 import os
 import signal
@@ -30,8 +30,6 @@ from .study import ordered_rows, run_task
 
 #: ticks timed per controller for the estimate (and the batch engine's chunk)
 CALIBRATION_TICKS = 200
-#: a batch task's traced peak, times this: the same run's peaks differ by a few per cent
-PEAK_MARGIN = 1.1
 #: a table row kept by the client, generously [bytes]
 ROW_BYTES = 4000
 #: a Dask worker process before its first task [bytes] (resident size measured: ~110 MB)
@@ -122,40 +120,25 @@ def _seconds_per_tick(spec, entries, engine: str) -> float:
     return seconds[-1] / CALIBRATION_TICKS
 
 
-def _batch_peak_bytes(spec, task, ticks: int) -> float:
+def _batch_bytes(spec, task, ticks: int) -> int:
     """
-    Return the peak memory of the batch ``task`` over ``ticks`` ticks [bytes].
+    Return at most the memory the batch ``task`` takes over ``ticks`` ticks [bytes].
 
-    The task runs (``run_task``, its samples' own scenarios) for half of ``CALIBRATION_TICKS``
-    twice, then for all of them, traced by ``tracemalloc``. The peak is extrapolated as affine in
-    the ticks from the last two, so that what grows with the run (sensor noise draws, an exact
-    fractional sum's history) and what does not (scenarios, tables, a Riccati solve's stacks) are
-    both measured; what the first run allocated once (caches) is added, and ``PEAK_MARGIN`` for
-    what the cyclic garbage collector's timing moves a peak by.
+    Each instance ``budget.STUDY_INSTANCE_BYTES`` and ``budget.STATE_COPIES`` times its
+    controller's arrays (``Controller.state_bytes``: a fractional operator's history); the sensor
+    noise draws (``StackedSensor``: 2 x 3 a tick of each distinct seed, and a copy), taken as one
+    seed per sample when a sample's noise is on. tests/test_study.py holds the estimate above
+    the traced peak of tasks of every kind.
     """
-    import tracemalloc
-
-    counts, peaks = (CALIBRATION_TICKS // 2,) * 2 + (CALIBRATION_TICKS,), []
-    # the samples without a duration of their own: the calibration's is the one run
-    samples = tuple(replace(s, settings=tuple((k, v) for k, v in s.settings if k != 'duration'))
-                    for s in task.samples)
-    started = not tracemalloc.is_tracing()
-    if started:
-        tracemalloc.start()
-    try:
-        for count in counts:
-            config = merge_config(spec.base_config,
-                                  {'duration': count * spec.base_config['control_period']})
-            before = tracemalloc.get_traced_memory()[0]
-            tracemalloc.reset_peak()
-            run_task(config, replace(task, samples=samples))
-            peaks.append(tracemalloc.get_traced_memory()[1] - before)
-    finally:
-        if started:
-            tracemalloc.stop()
-    once, half, whole = peaks
-    per_tick = max(0.0, (whole - half) / (counts[2] - counts[1]))
-    return PEAK_MARGIN * (whole + per_tick * max(0, ticks - counts[2]) + max(0, once - half))
+    scenario = build_scenario(spec.base_config)
+    state = sum(make_controller(e.name, scenario, **e.params).state_bytes()
+                for e in task.controllers)
+    instances = budget.STUDY_INSTANCE_BYTES * task.runs
+    states = budget.STATE_COPIES * state * len(task.samples)
+    enabled = spec.base_config['sensor']['noise']['enabled']
+    noisy = any(dict(s.settings).get('sensor.noise.enabled', enabled) for s in task.samples)
+    noise = 2 * 6 * 8 * ticks * len(task.samples) if noisy else 0
+    return instances + states + noise
 
 
 def estimate(spec, tasks: list, workers: int) -> Estimate:
@@ -169,9 +152,8 @@ def estimate(spec, tasks: list, workers: int) -> Estimate:
             per_tick[key] = _seconds_per_tick(spec, task.controllers, task.engine)
         if task.engine == 'offline':
             largest = max(largest, budget.OFFLINE_BYTES_PER_TICK * ticks)
-    batched = [task for task in tasks if task.engine == 'batch']
-    if batched:  # the batch task of the most runs, measured
-        largest = max(largest, _batch_peak_bytes(spec, max(batched, key=lambda t: t.runs), ticks))
+        else:
+            largest = max(largest, _batch_bytes(spec, task, ticks))
     # an offline task: one run per sample; a batch: its tick costs about the same up to its chunk
     task_seconds = tuple(
         ticks * per_tick[key] * (len(task.samples) if task.engine == 'offline' else 1)

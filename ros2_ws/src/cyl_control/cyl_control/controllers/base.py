@@ -71,6 +71,26 @@ class Controller:
     def reset(self) -> None:
         """Forget all internal state (integrators, memories, estimates)."""
 
+    def state_bytes(self) -> int:
+        """
+        Return the bytes of the numpy arrays the controller holds, its operators' included.
+
+        A fractional operator's history and tables, say: what one instance of it keeps in memory.
+        """
+        seen, total, pending = set(), 0, [self]
+        while pending:
+            value = pending.pop()
+            if id(value) in seen:
+                continue
+            seen.add(id(value))
+            if isinstance(value, np.ndarray):
+                total += value.nbytes
+            elif isinstance(value, (list, tuple)):
+                pending += value
+            elif hasattr(value, '__dict__') and not isinstance(value, type):
+                pending += vars(value).values()
+        return total
+
     def compute(self, t: float, q, dq, q_d, dq_d, ddq_d) -> np.ndarray:
         """
         Return joint torques for the measured state (q, dq) and the desired at time t [s].
