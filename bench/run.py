@@ -450,19 +450,22 @@ def _timed_task(base_config, task, together: bool) -> float:
     return time.perf_counter() - started
 
 
-def host_capacity(pool, base_config, task) -> float:
+def host_capacity(pool, base_config, task, rounds: int = 3) -> float:
     """
     Return how many processes' worth of work the CPUs give two processes at once.
 
-    ``task`` runs once alone in one of ``pool``'s two processes, then once in each at the same
-    time: the sum of the two processes' speeds over the speed alone. 2.0 on two free cores; less
-    when the cores share a physical core or the host takes their time. No study on two workers
-    can scale beyond it.
+    Each round runs ``task`` once alone in one of ``pool``'s two processes, then once in each at
+    the same time: the sum of the two processes' speeds over the speed alone; the median of
+    ``rounds`` rounds. 2.0 on two free cores; less when the cores share a physical core or the
+    host takes their time. No study on two workers can scale beyond it.
     """
-    alone = pool.submit(_timed_task, base_config, task, False).result()
-    together = [f.result() for f in [pool.submit(_timed_task, base_config, task, True)
-                                     for _ in range(2)]]
-    return sum(alone / seconds for seconds in together)
+    ratios = []
+    for _ in range(rounds):
+        alone = pool.submit(_timed_task, base_config, task, False).result()
+        together = [f.result() for f in [pool.submit(_timed_task, base_config, task, True)
+                                         for _ in range(2)]]
+        ratios.append(sum(alone / seconds for seconds in together))
+    return median(ratios)
 
 
 def bench_study(args, results, samples):
@@ -475,7 +478,7 @@ def bench_study(args, results, samples):
     data = {
         'name': 'bench',
         'samples': args.study_samples,
-        'chunk': args.study_samples // 4,
+        'chunk': 16,  # 8 batch tasks of 16 samples x 7 controllers
         'set': {'duration': args.batch_duration},
         'distributions': {'true_mass_scale': {'uniform': [0.6, 1.8]}},
     }
@@ -491,7 +494,7 @@ def bench_study(args, results, samples):
         clients = {1: one_worker, 2: two_workers}
         for client in clients.values():
             run_study(warm, warm.tasks(), client)  # the workers' imports, first calls
-        host_capacity(pool, spec.base_config, probe)  # both processes' imports, first calls
+        host_capacity(pool, spec.base_config, probe, 1)  # both processes' imports, first calls
         for r in range(args.repeats):
             capacity.append(host_capacity(pool, spec.base_config, probe))
             say(f'study {r + 1}/{args.repeats}: two processes at once get '
@@ -1361,7 +1364,7 @@ def main(argv=None) -> int:
     args.duration = 2.0 if args.quick else None
     args.batch_duration = 0.2 if args.quick else 1.0
     args.batch_size = 4096 if args.quick else 16384
-    args.study_samples = 32 if args.quick else 64
+    args.study_samples = 32 if args.quick else 128
     args.roundtrips = 1000 if args.quick else 5000
     args.recorder_messages = 2000 if args.quick else 10001
     if args.quick:
