@@ -997,10 +997,12 @@ def multiprocess_run(scenario, domain: int, tmp: Path, timeout: float = 300.0) -
             )
         deadline = time.monotonic() + timeout
         last = scenario.num_ticks * scenario.period_ns
+        timed_out = False
         while processes['plant'].poll() is None or last not in received:
             executor.spin_once(timeout_sec=0.05)
             if time.monotonic() > deadline:
-                raise TimeoutError(f'multiprocess run did not finish within {timeout:g} s')
+                timed_out = True
+                break
             if processes['plant'].poll() is not None and last not in received:
                 for _ in range(40):
                     executor.spin_once(timeout_sec=0.05)
@@ -1014,9 +1016,15 @@ def multiprocess_run(scenario, domain: int, tmp: Path, timeout: float = 300.0) -
         for process in processes.values():
             wait_or_kill(process)
         context.try_shutdown()
-    plant_log = (logs['plant'].seek(0), logs['plant'].read())[1]
+    texts = {name: (log.seek(0), log.read())[1] for name, log in logs.items()}
     for log in logs.values():
         log.close()
+    if timed_out:
+        tails = ''.join(f'\n--- {name}:\n' + '\n'.join(text.splitlines()[-5:])
+                        for name, text in texts.items())
+        raise TimeoutError(f'multiprocess run did not finish within {timeout:g} s '
+                           f'({len(received)} states observed); the last log lines:{tails}')
+    plant_log = texts['plant']
     if processes['plant'].returncode != 0 or 'run complete' not in plant_log:
         raise RuntimeError(
             f'plant process failed (status {processes["plant"].returncode}):\n{plant_log[-2000:]}'
