@@ -357,6 +357,21 @@ def test_a_pair_whose_controller_refuses_its_sample_leaves_the_rest_batched():
     assert len(rest) == 6 and all(r['status'] == 'ok' and r['engine'] == 'batch' for r in rest)
 
 
+def test_the_memory_estimate_counts_a_batch_task_s_noise_draws():
+    from cyl_control.study_cluster import estimate
+
+    data = {'name': 'noise', 'samples': 8, 'chunk': 8, 'batch_min': 2, 'set': {'duration': 1.0},
+            'distributions': {'sensor.noise.seed': {'integers': [0, 1000]}},
+            'controllers': ['pid']}
+    noisy = make_spec(data | {'set': data['set'] | {'sensor.noise.enabled': True}})
+    quiet = make_spec(data)
+    (task,) = noisy.tasks()
+    assert task.engine == 'batch'
+    ticks = 1001
+    extra = estimate(noisy, noisy.tasks(), 1).memory - estimate(quiet, quiet.tasks(), 1).memory
+    assert extra == 2 * 48 * ticks * 8  # the draws of eight seeds, and their copy
+
+
 @pytest.mark.parametrize('controllers, distributions', [
     (['robust:sign', 'pid', 'computed_torque'], {}),
     (['pid'], {'sensor.noise.seed': {'integers': [0, 1000]}}),  # each sample its own draws

@@ -4,8 +4,8 @@ Check the memory a run or a sweep needs before it starts, against a budget.
 The needs are measured costs (tracemalloc peaks on the paper scenario, rounded up): the offline
 engine keeps about 1.45 kB per control tick while it runs (1.54 kB with FOPID's exact sums); a run
 through the graph keeps its collector's arrays and then reads its bag back (deserialised messages,
-three per tick); the batch engine streams its metrics, about 2.3 kB per robust instance (a study
-measures its own batch tasks, ``study_cluster.estimate``). The budget is ``CYL_MEMORY_BUDGET``
+three per tick); the batch engine streams its metrics, about 2.3 kB per robust instance (a study's
+instances hold more: ``study_cluster.estimate``). The budget is ``CYL_MEMORY_BUDGET``
 (bytes, or with a K, M or G suffix), by default half of this machine's memory. A need above it is
 refused with a ``BudgetError``: one line naming the need, the budget and how to raise it.
 """

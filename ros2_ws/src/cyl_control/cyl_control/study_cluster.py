@@ -94,25 +94,17 @@ def _duration(seconds: float) -> str:
     return f'{seconds / 60:.0f} min' if seconds < 7200 else f'{seconds / 3600:.1f} h'
 
 
-def _calibration_scenario(spec, ticks: int):
-    """Return the spec's base scenario shortened to ``ticks`` control periods."""
-    period = spec.base_config['control_period']
-    return build_scenario(merge_config(spec.base_config, {'duration': ticks * period}))
-
-
-def _chunk_instances(spec, entries) -> list:
-    """Return the instances of a full batch task: ``entries`` x ``spec.chunk`` samples."""
-    return [batch.Instance(None, e.name, e.params) for e in entries] * spec.chunk
-
-
 def _seconds_per_tick(spec, entries, engine: str) -> float:
     """Time ``CALIBRATION_TICKS`` ticks of ``entries`` (a batch chunk of them, or one run each)."""
-    scenario = _calibration_scenario(spec, CALIBRATION_TICKS)
+    config = merge_config(spec.base_config, {'duration': CALIBRATION_TICKS
+                                             * spec.base_config['control_period']})
+    scenario = build_scenario(config)
     seconds = []
     for _ in range(2):  # the second, without the first calls' set-up
         started = time.perf_counter()
         if engine == 'batch':
-            batch.run_batch(scenario, _chunk_instances(spec, entries))
+            instances = [batch.Instance(None, e.name, e.params) for e in entries] * spec.chunk
+            batch.run_batch(scenario, instances)
         else:
             for entry in entries:
                 run_offline(scenario, make_controller(entry.name, scenario, **entry.params))
@@ -120,19 +112,21 @@ def _seconds_per_tick(spec, entries, engine: str) -> float:
     return seconds[-1] / CALIBRATION_TICKS
 
 
-def _batch_bytes(spec, task, ticks: int) -> int:
+def _state_bytes(scenario, entries) -> int:
+    """Return the bytes of the arrays one sample's controllers of ``entries`` hold."""
+    return sum(make_controller(e.name, scenario, **e.params).state_bytes() for e in entries)
+
+
+def _batch_bytes(spec, task, ticks: int, state: int) -> int:
     """
     Return at most the memory the batch ``task`` takes over ``ticks`` ticks [bytes].
 
-    Each instance ``budget.STUDY_INSTANCE_BYTES`` and ``budget.STATE_COPIES`` times its
-    controller's arrays (``Controller.state_bytes``: a fractional operator's history); the sensor
-    noise draws (``StackedSensor``: 2 x 3 a tick of each distinct seed, and a copy), taken as one
-    seed per sample when a sample's noise is on. tests/test_study.py holds the estimate above
-    the traced peak of tasks of every kind.
+    Each instance ``budget.STUDY_INSTANCE_BYTES``, and ``budget.STATE_COPIES`` times ``state``
+    per sample (``_state_bytes``: a fractional operator's history); the sensor noise draws
+    (``StackedSensor``: 2 x 3 a tick of each distinct seed, and a copy), taken as one seed per
+    sample when a sample's noise is on. tests/test_study.py holds the estimate above the traced
+    peak of tasks of every kind.
     """
-    scenario = build_scenario(spec.base_config)
-    state = sum(make_controller(e.name, scenario, **e.params).state_bytes()
-                for e in task.controllers)
     instances = budget.STUDY_INSTANCE_BYTES * task.runs
     states = budget.STATE_COPIES * state * len(task.samples)
     enabled = spec.base_config['sensor']['noise']['enabled']
@@ -143,8 +137,10 @@ def _batch_bytes(spec, task, ticks: int) -> int:
 
 def estimate(spec, tasks: list, workers: int) -> Estimate:
     """Return the time and memory ``tasks`` need on ``workers`` workers."""
-    ticks = build_scenario(spec.base_config).num_ticks + 1
+    scenario = build_scenario(spec.base_config)
+    ticks = scenario.num_ticks + 1
     per_tick, largest = {}, 0  # seconds per tick: of an offline run by controller, of a batch
+    state = {}  # a batch's controllers' arrays per sample [bytes]
     keys = [(task.engine, task.controllers[0].label if task.engine == 'offline' else '')
             for task in tasks]
     for key, task in zip(keys, tasks):
@@ -153,7 +149,9 @@ def estimate(spec, tasks: list, workers: int) -> Estimate:
         if task.engine == 'offline':
             largest = max(largest, budget.OFFLINE_BYTES_PER_TICK * ticks)
         else:
-            largest = max(largest, _batch_bytes(spec, task, ticks))
+            if key not in state:  # every batch task has the study's batchable controllers
+                state[key] = _state_bytes(scenario, task.controllers)
+            largest = max(largest, _batch_bytes(spec, task, ticks, state[key]))
     # an offline task: one run per sample; a batch: its tick costs about the same up to its chunk
     task_seconds = tuple(
         ticks * per_tick[key] * (len(task.samples) if task.engine == 'offline' else 1)
